@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", default="report", help="report folder (default report/)"
     )
 
+    _add_export_parsers(sub)
+
     sub.add_parser("scenes", help="list the built-in scenes")
     scene = sub.add_parser("scene", help="print a built-in scene's TOML to start your own")
     scene.add_argument("name", help="built-in scene name")
@@ -127,6 +129,109 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-compile-timing", action="store_true", help="skip the cold and warm start measurements"
     )
     return parser
+
+
+def _add_export_parsers(sub) -> None:
+    frames_help = "frames START:STOP:STEP of the recording (Python slice rules) or N; default all"
+    export = sub.add_parser(
+        "export",
+        help="write a recording as USD, PLY or VTK for Blender, Houdini, ParaView",
+        description="Write the particles of a recording as one animated USD stage (usd), "
+        "a binary PLY file per frame (ply) or a ParaView time series (vtk: .pvd + .vtp).",
+    )
+    export.add_argument("file", help="an .nk recording")
+    export.add_argument("--format", required=True, choices=("usd", "ply", "vtk"))
+    export.add_argument(
+        "-o",
+        "--output",
+        help="usd: the .usdc/.usda file (default FILE.usdc); ply, vtk: a folder "
+        "(default FILE_ply/, FILE_vtk/)",
+    )
+
+    surface = sub.add_parser(
+        "surface",
+        help="reconstruct the fluid's surface as a triangle mesh per frame",
+        description="Reconstruct the fluid surface of every selected frame with splashsurf "
+        "(marching cubes over the particle density, weighted Laplacian smoothing) and write "
+        "it as a USD stage with a time-varying mesh or as a PLY/OBJ sequence. Lengths are in "
+        "particle radii.",
+    )
+    surface.add_argument("file", help="an .nk recording (3D)")
+    surface.add_argument("--format", default="usd", choices=("usd", "ply", "obj"))
+    surface.add_argument(
+        "-o",
+        "--output",
+        help="usd: the file (default FILE_surface.usdc); ply, obj: a folder "
+        "(default FILE_surface_ply/, FILE_surface_obj/)",
+    )
+    surface.add_argument(
+        "--with-particles",
+        action="store_true",
+        help="also write the particles (in the USD stage, or as PLY files in the folder)",
+    )
+    _add_surface_options(surface)
+
+    render = sub.add_parser(
+        "render",
+        help="render a recording to a movie (or one frame to a picture), no display needed",
+        description="Render a recording off-screen (VTK, software OpenGL) into an H.264 "
+        "movie, or one frame into a PNG with --frame. Particles are shaded spheres coloured "
+        "by speed; the camera is fixed and frames the container.",
+    )
+    render.add_argument("file", help="an .nk recording")
+    render.add_argument(
+        "-o", "--output", help="movie (.mp4, .mov, .mkv; default FILE.mp4) or .png with --frame"
+    )
+    render.add_argument("--frame", type=int, help="render only this frame, to a PNG picture")
+    render.add_argument("--width", type=int, default=1280, help="pixels (default 1280)")
+    render.add_argument("--height", type=int, default=720, help="pixels (default 720)")
+    render.add_argument(
+        "--fps", type=float, help="movie frame rate (default: real time, the recording's rate)"
+    )
+    render.add_argument(
+        "--azimuth", type=float, default=30.0, help="camera degrees about the vertical (30)"
+    )
+    render.add_argument(
+        "--elevation", type=float, default=20.0, help="camera degrees above horizontal (20)"
+    )
+    render.add_argument("--zoom", type=float, default=1.0, help="> 1 comes closer (default 1)")
+    render.add_argument(
+        "--colour",
+        "--color",
+        dest="colour",
+        default="speed",
+        choices=("speed", "density", "none"),
+        help="colour the particles by (default speed)",
+    )
+    render.add_argument(
+        "--range", metavar="LOW:HIGH", help="colour range (default: 0 to the free-fall speed)"
+    )
+    render.add_argument(
+        "--surface", action="store_true", help="render the reconstructed surface mesh instead"
+    )
+    _add_surface_options(render)
+
+    for p in (export, surface, render):
+        p.add_argument("--frames", metavar="START:STOP:STEP", help=frames_help)
+        p.add_argument("--force", action="store_true", help="overwrite existing output")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_surface_options(parser) -> None:
+    group = parser.add_argument_group("surface reconstruction (lengths in particle radii)")
+    group.add_argument("--cube-size", type=float, default=0.75, help="marching cubes cell (0.75)")
+    group.add_argument(
+        "--smoothing-length", type=float, default=2.0, help="kernel support / 2 (2.0 = kapka's h)"
+    )
+    group.add_argument(
+        "--iso", type=float, default=0.6, help="iso-surface, fraction of rest density (0.6)"
+    )
+    group.add_argument(
+        "--smoothing-iterations", type=int, default=25, help="mesh smoothing iterations (25)"
+    )
+    group.add_argument(
+        "--decimate", action="store_true", help="barnacle decimation and clean-up: fewer triangles"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -521,6 +626,218 @@ def cmd_bench(args) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- export
+
+
+def _require_export() -> None:
+    """Fail with a one-line hint when the export extra is not installed."""
+    try:
+        from .export import render, surface, usd, vtk_xml  # noqa: F401
+    except ImportError as exc:
+        raise UserError(
+            f"export, surface and render need the export extra: pip install -e '.[export]' ({exc})"
+        ) from None
+
+
+class _FrameBar:
+    """A progress bar over frames on stderr (rich), or nothing with --quiet."""
+
+    def __init__(self, label: str, quiet: bool):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
+
+        self.console = Console(stderr=True, quiet=quiet)
+        self.bar = Progress(
+            TextColumn(f"[bold]{label}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("frames"),
+            TextColumn("{task.fields[rate]}"),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=self.console,
+            disable=quiet,
+        )
+        self.task = None
+        self._started = time.perf_counter()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.task is not None:  # started by the first frame: no empty bar on early errors
+            self.bar.__exit__(*exc)
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.task is None:
+            self.bar.__enter__()
+            self.task = self.bar.add_task("", total=total, rate="")
+        rate = done / max(time.perf_counter() - self._started, 1e-9)
+        self.bar.update(self.task, completed=done, rate=f"{rate:.1f}/s")
+
+    @property
+    def seconds(self) -> float:
+        return time.perf_counter() - self._started
+
+
+def _run_export(label: str, args, work):
+    """Open the recording, run ``work(recording, frames, bar)`` with one-line errors."""
+    from .export.frames import ExportError, select_frames
+    from .recording import Recording, RecordingError
+
+    try:
+        with Recording.open(args.file) as rec, _FrameBar(label, args.quiet) as bar:
+            selected = select_frames(args.frames, len(rec))
+            out = work(rec, selected, bar)
+            return out, selected, bar.seconds
+    except (RecordingError, ExportError) as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"cannot write: {exc}") from None
+
+
+def _surface_options(args):
+    from .export.surface import SurfaceOptions
+
+    return SurfaceOptions(
+        cube_size=args.cube_size,
+        smoothing_length=args.smoothing_length,
+        iso=args.iso,
+        smoothing_iterations=args.smoothing_iterations,
+        decimate=args.decimate,
+    )
+
+
+def _done(what: str, out: Path, frames, seconds: float) -> int:
+    count = f"{len(frames)} frame" + ("s" if len(frames) != 1 else "")
+    print(f"{what}: {count} in {seconds:.1f} s -> {out}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    _require_export()
+    from .export import usd, vtk_xml
+    from .export.ply import export_ply
+
+    source = Path(args.file)
+    default = {
+        "usd": source.with_suffix(".usdc"),
+        "ply": source.with_name(f"{source.stem}_ply"),
+        "vtk": source.with_name(f"{source.stem}_vtk"),
+    }[args.format]
+    out = Path(args.output) if args.output else default
+
+    def work(rec, frames, bar):
+        common = {"force": args.force, "on_frame": bar}
+        if args.format == "usd":
+            return usd.export_usd(rec, out, frames, **common)
+        if args.format == "ply":
+            export_ply(rec, out, frames, stem=source.stem, **common)
+            return out
+        return vtk_xml.export_vtk(rec, out, frames, stem=source.stem, **common)
+
+    written, frames, seconds = _run_export(f"export {args.format}", args, work)
+    return _done(f"exported {args.format}", written, frames, seconds)
+
+
+def cmd_surface(args) -> int:
+    _require_export()
+    from .export import surface
+
+    source = Path(args.file)
+    stem = f"{source.stem}_surface"
+    default = (
+        source.with_name(f"{stem}.usdc")
+        if args.format == "usd"
+        else source.with_name(f"{stem}_{args.format}")
+    )
+    out = Path(args.output) if args.output else default
+
+    def work(rec, frames, bar):
+        return surface.export_surface(
+            rec,
+            out,
+            frames,
+            format=args.format,
+            stem=stem,
+            options=_surface_options(args),
+            with_particles=args.with_particles,
+            force=args.force,
+            on_frame=bar,
+        )
+
+    written, frames, seconds = _run_export("surface", args, work)
+    return _done(f"surface {args.format}", written, frames, seconds)
+
+
+def cmd_render(args) -> int:
+    _require_export()
+    from .export import render
+
+    source = Path(args.file)
+    value_range = None
+    if args.range:
+        try:
+            low, high = (float(v) for v in args.range.split(":"))
+        except ValueError:
+            raise UserError(f"--range {args.range!r}: expected LOW:HIGH, e.g. 0:3") from None
+        value_range = (low, high)
+    view = render.View(
+        width=args.width,
+        height=args.height,
+        azimuth=args.azimuth,
+        elevation=args.elevation,
+        zoom=args.zoom,
+        colour_by=args.colour,
+        value_range=value_range,
+        surface=args.surface,
+    )
+    options = _surface_options(args)
+    if args.frame is not None:
+        if args.frames:
+            raise UserError("give either --frame (one picture) or --frames (a movie)")
+        args.frames = str(args.frame)
+
+        def picture(rec, frames, bar):
+            index = frames[0]
+            out = (
+                Path(args.output)
+                if args.output
+                else source.with_name(f"{source.stem}_{index:04d}.png")
+            )
+            path = render.render_picture(
+                rec, index, out, view, surface_options=options, force=args.force
+            )
+            bar(1, 1)
+            return path
+
+        written, frames, seconds = _run_export("render", args, picture)
+        return _done("rendered", written, frames, seconds)
+
+    out = Path(args.output) if args.output else source.with_suffix(".mp4")
+
+    def movie(rec, frames, bar):
+        return render.render_movie(
+            rec,
+            out,
+            frames,
+            view,
+            fps=args.fps,
+            surface_options=options,
+            force=args.force,
+            on_frame=bar,
+        )
+
+    written, frames, seconds = _run_export("render", args, movie)
+    return _done("rendered", written, frames, seconds)
+
+
 COMMANDS = {
     "simulate": cmd_simulate,
     "info": cmd_info,
@@ -529,6 +846,9 @@ COMMANDS = {
     "probes": cmd_probes,
     "scenes": cmd_scenes,
     "scene": cmd_scene,
+    "export": cmd_export,
+    "surface": cmd_surface,
+    "render": cmd_render,
     "validate": cmd_validate,
     "bench": cmd_bench,
 }

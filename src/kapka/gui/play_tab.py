@@ -9,8 +9,9 @@ from pathlib import Path
 
 import viser
 
+from ..colours import COLOUR_BY
 from ..recording import Recording, RecordingError
-from .view import COLOUR_BY, FluidView
+from .view import FluidView
 
 DEFAULT_FILE = "simulation.nk"
 STEP = 5  # frames per back / forward press, as in the original program

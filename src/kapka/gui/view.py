@@ -7,38 +7,10 @@ import threading
 import numpy as np
 import viser
 
+from ..colours import UNITS, VIRIDIS, WATER, colour_map
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
-
-# viridis at 0, 0.1, ..., 1 (matplotlib's colour map, sampled)
-_VIRIDIS = np.array(
-    [
-        (68, 1, 84),
-        (72, 36, 117),
-        (65, 68, 135),
-        (53, 95, 141),
-        (42, 120, 142),
-        (33, 145, 140),
-        (34, 168, 132),
-        (68, 191, 112),
-        (122, 209, 81),
-        (189, 223, 38),
-        (253, 231, 37),
-    ],
-    float,
-)
-COLOUR_BY = ("speed", "density", "none")
-UNITS = {"speed": "m/s", "density": "kg/m^3"}
-
-
-def colour_map(values: np.ndarray, low: float, high: float) -> np.ndarray:
-    """uint8 RGB colours of ``values`` on viridis over [low, high]."""
-    t = np.clip((values - low) / (high - low), 0.0, 1.0) if high > low else np.zeros(len(values))
-    x = t * (len(_VIRIDIS) - 1)
-    i = np.minimum(x.astype(int), len(_VIRIDIS) - 2)
-    f = (x - i)[:, None]
-    return ((1 - f) * _VIRIDIS[i] + f * _VIRIDIS[i + 1]).astype(np.uint8)
 
 
 def subsample(count: int, limit: int = MAX_POINTS) -> slice | np.ndarray:
@@ -134,7 +106,7 @@ class FluidView:
             )
             low, high = self._grow_range(colour_by, values)
         colours = (
-            np.full((len(points), 3), (40, 110, 200), np.uint8)
+            np.full((len(points), 3), WATER, np.uint8)
             if values is None
             else colour_map(values, low, high)
         )
@@ -170,7 +142,7 @@ class FluidView:
     def _legend_html(colour_by: str, low: float, high: float) -> str:
         if colour_by == "none" or colour_by not in UNITS:
             return "<div style='font-size:0.8em;color:#666'>colour: none</div>"
-        stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f})" for r, g, b in _VIRIDIS)
+        stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f})" for r, g, b in VIRIDIS)
         return (
             "<div style='font-size:0.8em'>"
             f"<div>colour: {colour_by} [{UNITS[colour_by]}]</div>"

@@ -1,0 +1,425 @@
+"""Movies and pictures of a recording without a display or GPU: VTK renders off-screen through
+Mesa's software OpenGL (EGL), imageio-ffmpeg encodes H.264.
+
+Particles are drawn as shaded spheres (VTK's point sprites, one pixel size for all: the size
+of a particle at the focal distance) coloured by speed or density on viridis; ``surface``
+draws the pysplashsurf mesh instead. The camera is fixed for the whole movie: it looks at the
+container's centre from ``azimuth`` (degrees about the vertical, 0 = from +z) and
+``elevation`` (degrees above the horizontal), as close as frames the container, then
+``zoom`` (> 1 comes closer). 2D recordings are drawn head-on in parallel projection.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..colours import UNITS, VIRIDIS, WATER
+from ..recording import Recording
+from .frames import (
+    ExportError,
+    OnFrame,
+    atomic_output,
+    check_file,
+    particle_diameter,
+    read_particles,
+)
+from .surface import SurfaceOptions, reconstruct
+
+if not os.environ.get("DISPLAY"):  # no X server: straight to EGL, without VTK's X warning
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+# ruff: noqa: E402  (the window class must be chosen before VTK's rendering modules load)
+import vtkmodules.vtkInteractionStyle  # noqa: F401  (registers VTK's default factories)
+import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text)
+import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL back end)
+from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+from vtkmodules.vtkCommonCore import vtkLookupTable, vtkPoints, vtkUnsignedCharArray
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+from vtkmodules.vtkFiltersSources import vtkCubeSource, vtkOutlineSource
+from vtkmodules.vtkIOImage import vtkPNGWriter
+from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+from vtkmodules.vtkRenderingCore import (
+    vtkActor,
+    vtkPolyDataMapper,
+    vtkRenderer,
+    vtkRenderWindow,
+    vtkTextActor,
+)
+
+MOVIE_SUFFIXES = (".mp4", ".mov", ".mkv")
+VIEW_ANGLE = 30.0  # degrees, vertical field of view
+FILL = 0.9  # the container fills this fraction of the picture's width or height
+
+
+@dataclass
+class View:
+    """What the picture shows and how."""
+
+    width: int = 1280
+    height: int = 720
+    azimuth: float = 30.0
+    elevation: float = 20.0
+    zoom: float = 1.0
+    colour_by: str = "speed"  # speed, density or none
+    value_range: tuple[float, float] | None = None  # colour range; None picks one
+    surface: bool = False
+
+    def check(self) -> None:
+        if not (16 <= self.width <= 7680 and 16 <= self.height <= 4320):
+            raise ExportError(
+                f"picture size {self.width}x{self.height}: width 16 to 7680, height 16 to 4320"
+            )
+        if self.colour_by not in (*UNITS, "none"):
+            raise ExportError(f"--colour {self.colour_by}: choose speed, density or none")
+        if not self.zoom > 0:
+            raise ExportError(f"--zoom {self.zoom}: must be positive")
+        if self.value_range and not self.value_range[1] > self.value_range[0]:
+            low, high = self.value_range
+            raise ExportError(f"--range {low:g}:{high:g}: HIGH must exceed LOW")
+
+
+class Renderer:
+    """Draws frames of one recording with a fixed camera into an off-screen window."""
+
+    def __init__(
+        self,
+        recording: Recording,
+        view: View,
+        surface_options: SurfaceOptions | None = None,
+        frames: range | None = None,
+    ):
+        view.check()
+        if view.surface and recording.dimension != 3:
+            raise ExportError(f"{recording.path}: --surface needs a 3D recording")
+        self.recording, self.view = recording, view
+        self.surface_options = surface_options or SurfaceOptions()
+        scene = recording.scene
+        self.diameter = particle_diameter(recording)
+        lower, upper = _box_3d(scene.container.min), _box_3d(scene.container.max)
+        self.renderer = renderer = vtkRenderer()
+        renderer.SetBackground(1.0, 1.0, 1.0)
+        self.window = window = vtkRenderWindow()
+        window.SetOffScreenRendering(True)
+        window.SetMultiSamples(0)  # multisampling multiplies the software rasteriser's work
+        window.SetSize(view.width, view.height)
+        window.AddRenderer(renderer)
+        renderer.AddActor(_outline_actor(lower, upper))
+        for box in scene.obstacles:
+            renderer.AddActor(_box_actor(_box_3d(box.min), _box_3d(box.max)))
+        pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
+        self.point_size = max(1.0, self.diameter * pixels_per_metre)
+
+        self.polydata = vtkPolyData()
+        self.mapper = mapper = vtkPolyDataMapper()
+        mapper.SetInputData(self.polydata)
+        self.actor = actor = vtkActor()
+        actor.SetMapper(mapper)
+        if view.surface:
+            actor.GetProperty().SetColor(0.45, 0.68, 0.92)
+            actor.GetProperty().SetSpecular(0.4)
+            actor.GetProperty().SetSpecularPower(30)
+            mapper.ScalarVisibilityOff()
+        else:
+            actor.GetProperty().SetRenderPointsAsSpheres(True)
+            actor.GetProperty().SetPointSize(self.point_size)
+            actor.GetProperty().SetColor(*(c / 255 for c in WATER))
+            if view.colour_by in UNITS:
+                low, high = view.value_range or self._default_range(frames)
+                self.lookup = _viridis(low, high)
+                mapper.SetLookupTable(self.lookup)
+                mapper.SetScalarRange(low, high)
+                mapper.SetScalarModeToUsePointFieldData()
+                mapper.SelectColorArray(view.colour_by)
+                mapper.SetColorModeToMapScalars()
+                renderer.AddViewProp(self._legend())
+            else:
+                mapper.ScalarVisibilityOff()
+        renderer.AddActor(actor)
+        self.caption = vtkTextActor()
+        self.caption.GetTextProperty().SetColor(0.15, 0.15, 0.15)
+        self.caption.GetTextProperty().SetFontSize(max(12, view.height // 36))
+        self.caption.SetPosition(12, view.height - 12 - max(12, view.height // 36) * 2)
+        renderer.AddViewProp(self.caption)
+
+    def _place_camera(self, lower: np.ndarray, upper: np.ndarray, dimension: int) -> float:
+        """Aim the camera at the container; returns pixels per metre at the focal point."""
+        view, camera = self.view, self.renderer.GetActiveCamera()
+        centre = (lower + upper) / 2
+        corners = np.array(
+            [
+                [x, y, z]
+                for x in (lower[0], upper[0])
+                for y in (lower[1], upper[1])
+                for z in (lower[2], upper[2])
+            ]
+        )
+        aspect = view.width / view.height
+        camera.SetFocalPoint(*centre)
+        camera.SetViewUp(0.0, 1.0, 0.0)
+        if dimension == 2:
+            camera.ParallelProjectionOn()
+            half = upper - lower
+            scale = max(half[1], half[0] / aspect) / 2 / FILL / view.zoom
+            camera.SetParallelScale(scale)
+            camera.SetPosition(centre[0], centre[1], centre[2] + 10 * float(np.max(half)))
+            self.renderer.ResetCameraClippingRange()
+            return view.height / (2 * scale)
+        az, el = math.radians(view.azimuth), math.radians(view.elevation)
+        direction = np.array(
+            [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
+        )
+        camera.SetViewAngle(VIEW_ANGLE)
+        distance = _framing_distance(corners - centre, direction, aspect) / view.zoom
+        camera.SetPosition(*(centre + distance * direction))
+        camera.SetViewUp(0.0, 1.0, 0.0)
+        self.renderer.ResetCameraClippingRange()
+        return view.height / (2 * distance * math.tan(math.radians(VIEW_ANGLE) / 2))
+
+    def _default_range(self, frames: range | None) -> tuple[float, float]:
+        """Speed: 0 to sqrt(2 g H), the speed of a fall through the container's height H;
+        otherwise the 1st to 99th percentile over up to 20 of the frames to be drawn."""
+        scene, view = self.recording.scene, self.view
+        if view.colour_by == "speed" and scene.gravity > 0:
+            height = scene.container.max[1] - scene.container.min[1]
+            return 0.0, math.sqrt(2 * scene.gravity * height)
+        frames = frames if frames is not None else range(len(self.recording))
+        picks = frames[:: max(1, len(frames) // 20)]
+        values = np.concatenate([self._values(read_particles(self.recording, i)) for i in picks])
+        low, high = np.percentile(values, [1, 99]) if len(values) else (0.0, 1.0)
+        if view.colour_by == "speed":
+            low = 0.0
+        return float(low), float(max(high, low + 1e-6))
+
+    def _values(self, particles) -> np.ndarray:
+        return particles.speed if self.view.colour_by == "speed" else particles.density
+
+    def _legend(self) -> vtkScalarBarActor:
+        bar = vtkScalarBarActor()
+        bar.SetLookupTable(self.lookup)
+        bar.SetTitle(f"{self.view.colour_by} [{UNITS[self.view.colour_by]}]")
+        bar.SetOrientationToHorizontal()
+        bar.SetNumberOfLabels(5)
+        bar.SetPosition(0.62, 0.02)
+        bar.SetWidth(0.35)
+        bar.SetHeight(0.1)
+        for text in (bar.GetTitleTextProperty(), bar.GetLabelTextProperty()):
+            text.SetColor(0.15, 0.15, 0.15)
+            text.ShadowOff()
+            text.ItalicOff()
+        return bar
+
+    def render(self, index: int) -> np.ndarray:
+        """Frame ``index`` as an (height, width, 3) uint8 RGB picture."""
+        particles = read_particles(self.recording, index)
+        if self.view.surface:
+            mesh = reconstruct(particles.position, self.diameter / 2, self.surface_options)
+            self._show_mesh(mesh.vertices, mesh.triangles, mesh.normals)
+        else:
+            self._show_points(particles)
+        self.caption.SetInput(f"{self.recording.scene.name}   t = {particles.time:.3f} s")
+        self.window.Render()
+        return self._read_pixels()
+
+    def _show_points(self, particles) -> None:
+        n = len(particles.ids)
+        poly = vtkPolyData()
+        points = vtkPoints()
+        points.SetData(numpy_to_vtk(particles.position, deep=True))
+        poly.SetPoints(points)
+        cells = vtkCellArray()
+        cells.SetData(
+            numpy_to_vtk(np.arange(n + 1, dtype=np.int64), deep=True),
+            numpy_to_vtk(np.arange(n, dtype=np.int64), deep=True),
+        )
+        poly.SetVerts(cells)
+        if self.view.colour_by in UNITS:
+            values = numpy_to_vtk(self._values(particles), deep=True)
+            values.SetName(self.view.colour_by)
+            poly.GetPointData().AddArray(values)
+        self.polydata.ShallowCopy(poly)
+
+    def _show_mesh(self, vertices, triangles, normals) -> None:
+        poly = vtkPolyData()
+        points = vtkPoints()
+        points.SetData(numpy_to_vtk(np.ascontiguousarray(vertices), deep=True))
+        poly.SetPoints(points)
+        cells = vtkCellArray()
+        cells.SetData(
+            numpy_to_vtk(np.arange(0, 3 * len(triangles) + 1, 3, dtype=np.int64), deep=True),
+            numpy_to_vtk(np.asarray(triangles, np.int64).ravel(), deep=True),
+        )
+        poly.SetPolys(cells)
+        vtk_normals = numpy_to_vtk(np.ascontiguousarray(normals), deep=True)
+        vtk_normals.SetName("Normals")
+        poly.GetPointData().SetNormals(vtk_normals)
+        self.polydata.ShallowCopy(poly)
+
+    def _read_pixels(self) -> np.ndarray:
+        w, h = self.view.width, self.view.height
+        pixels = vtkUnsignedCharArray()
+        self.window.GetPixelData(0, 0, w - 1, h - 1, 0, pixels, 0)
+        return vtk_to_numpy(pixels).reshape(h, w, 3)[::-1].copy()  # OpenGL rows run upwards
+
+    def save_png(self, picture: np.ndarray, path: Path) -> None:
+        from vtkmodules.vtkCommonDataModel import vtkImageData
+
+        h, w, _ = picture.shape
+        image = vtkImageData()
+        image.SetDimensions(w, h, 1)
+        data = numpy_to_vtk(np.ascontiguousarray(picture[::-1]).reshape(-1, 3), deep=True)
+        image.GetPointData().SetScalars(data)
+        with atomic_output(path) as temp:
+            writer = vtkPNGWriter()
+            writer.SetFileName(str(temp))
+            writer.SetInputData(image)
+            writer.Write()
+            if writer.GetErrorCode():
+                raise OSError(f"{path}: cannot write the picture")
+
+    def close(self) -> None:
+        self.window.Finalize()
+
+
+def _framing_distance(corners: np.ndarray, direction: np.ndarray, aspect: float) -> float:
+    """The camera distance along ``direction`` at which the box corners (relative to the focal
+    point) just fill FILL of the picture (bisection: the fill shrinks as the camera backs off)."""
+    forward = -direction / np.linalg.norm(direction)
+    right = np.cross(forward, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    x, y, depth = corners @ right, corners @ up, corners @ forward
+    tan_half = math.tan(math.radians(VIEW_ANGLE) / 2) * FILL
+
+    def fits(distance: float) -> bool:
+        ahead = distance + depth
+        if np.any(ahead <= 0):
+            return False
+        return bool(
+            np.all(np.abs(y) / ahead <= tan_half) and np.all(np.abs(x) / ahead <= tan_half * aspect)
+        )
+
+    near, far = 1e-6, 1.0
+    while not fits(far):
+        far *= 2
+    for _ in range(50):
+        middle = (near + far) / 2
+        near, far = (near, middle) if fits(middle) else (middle, far)
+    return far
+
+
+def _box_3d(corner) -> np.ndarray:
+    out = np.zeros(3)
+    out[: len(corner)] = corner
+    return out
+
+
+def _outline_actor(lower: np.ndarray, upper: np.ndarray) -> vtkActor:
+    outline = vtkOutlineSource()
+    outline.SetBounds(lower[0], upper[0], lower[1], upper[1], lower[2], upper[2])
+    mapper = vtkPolyDataMapper()
+    mapper.SetInputConnection(outline.GetOutputPort())
+    actor = vtkActor()
+    actor.SetMapper(mapper)
+    actor.GetProperty().SetColor(0.35, 0.35, 0.35)
+    actor.GetProperty().SetLineWidth(2.0)
+    return actor
+
+
+def _box_actor(lower: np.ndarray, upper: np.ndarray) -> vtkActor:
+    cube = vtkCubeSource()
+    cube.SetBounds(lower[0], upper[0], lower[1], upper[1], lower[2], upper[2])
+    mapper = vtkPolyDataMapper()
+    mapper.SetInputConnection(cube.GetOutputPort())
+    actor = vtkActor()
+    actor.SetMapper(mapper)
+    actor.GetProperty().SetColor(0.6, 0.6, 0.6)
+    return actor
+
+
+def _viridis(low: float, high: float) -> vtkLookupTable:
+    table = vtkLookupTable()
+    table.SetNumberOfTableValues(256)
+    table.SetRange(low, high)
+    t = np.linspace(0, 1, 256) * (len(VIRIDIS) - 1)
+    i = np.minimum(t.astype(int), len(VIRIDIS) - 2)
+    f = (t - i)[:, None]
+    colours = ((1 - f) * VIRIDIS[i] + f * VIRIDIS[i + 1]) / 255
+    for k, (r, g, b) in enumerate(colours):
+        table.SetTableValue(k, r, g, b, 1.0)
+    table.Build()
+    return table
+
+
+def render_picture(
+    recording: Recording,
+    index: int,
+    path: Path,
+    view: View,
+    *,
+    surface_options: SurfaceOptions | None = None,
+    force: bool = False,
+) -> Path:
+    """One frame as a PNG picture."""
+    if path.suffix.lower() != ".png":
+        raise ExportError(f"{path}: a picture is written as .png")
+    check_file(path, force)
+    renderer = Renderer(recording, view, surface_options, range(index, index + 1))
+    try:
+        renderer.save_png(renderer.render(index), path)
+    finally:
+        renderer.close()
+    return path
+
+
+def render_movie(
+    recording: Recording,
+    path: Path,
+    frames: range,
+    view: View,
+    *,
+    fps: float | None = None,
+    surface_options: SurfaceOptions | None = None,
+    force: bool = False,
+    on_frame: OnFrame | None = None,
+) -> Path:
+    """The selected frames as an H.264 movie; ``fps`` defaults to the recording's frame rate
+    divided by the frame step (real time)."""
+    import imageio_ffmpeg
+
+    if path.suffix.lower() not in MOVIE_SUFFIXES:
+        raise ExportError(f"{path}: a movie is written as {', '.join(MOVIE_SUFFIXES)}")
+    if view.width % 2 or view.height % 2:
+        raise ExportError(f"picture size {view.width}x{view.height}: H.264 needs even sizes")
+    check_file(path, force)
+    if fps is None:
+        fps = recording.scene.simulation.output_rate / frames.step
+    if not 0 < fps <= 240:
+        raise ExportError(f"--fps {fps:g}: choose 1 to 240 frames per second")
+    renderer = Renderer(recording, view, surface_options, frames)
+    try:
+        with atomic_output(path) as temp:
+            writer = imageio_ffmpeg.write_frames(
+                str(temp),
+                (view.width, view.height),
+                fps=fps,
+                codec="libx264",
+                quality=None,
+                macro_block_size=2,
+                output_params=["-crf", "20", "-preset", "veryfast"],
+            )
+            writer.send(None)
+            try:
+                for done, index in enumerate(frames, 1):
+                    writer.send(renderer.render(index))
+                    if on_frame:
+                        on_frame(done, len(frames))
+            finally:
+                writer.close()
+    finally:
+        renderer.close()
+    return path

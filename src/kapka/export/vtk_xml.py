@@ -1,0 +1,109 @@
+"""ParaView time series: a ``.pvd`` collection and one VTK XML PolyData (``.vtp``) per frame.
+
+Each ``.vtp`` holds the particles as points with a vertex cell each (so every representation
+draws them) and the point data ``velocity``, ``speed``, ``density`` and ``id``, compressed.
+The ``.pvd`` lists the files with their simulated times: ParaView opens it in one step
+(File > Open, the ``.pvd``, Apply) and its time controls step through the frames.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from vtkmodules.util.numpy_support import numpy_to_vtk
+from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+
+from ..recording import Recording
+from .frames import (
+    OnFrame,
+    Particles,
+    atomic_output,
+    prepare_folder,
+    read_particles,
+    sequence_names,
+)
+
+
+def particle_polydata(particles: Particles) -> vtkPolyData:
+    """The particles as VTK points with one vertex cell each and their point data."""
+    n = len(particles.ids)
+    poly = vtkPolyData()
+    points = vtkPoints()
+    points.SetData(numpy_to_vtk(particles.position, deep=True))
+    poly.SetPoints(points)
+    cells = vtkCellArray()
+    cells.SetData(
+        numpy_to_vtk(np.arange(n + 1, dtype=np.int64), deep=True),
+        numpy_to_vtk(np.arange(n, dtype=np.int64), deep=True),
+    )
+    poly.SetVerts(cells)
+    data = poly.GetPointData()
+    for name, values in (
+        ("velocity", particles.velocity),
+        ("speed", particles.speed),
+        ("density", particles.density),
+        ("id", particles.ids),
+    ):
+        array = numpy_to_vtk(np.ascontiguousarray(values), deep=True)
+        array.SetName(name)
+        data.AddArray(array)
+    data.SetActiveScalars("speed")
+    data.SetActiveVectors("velocity")
+    return poly
+
+
+def write_vtp(path: Path, poly: vtkPolyData) -> None:
+    with atomic_output(path) as temp:
+        writer = vtkXMLPolyDataWriter()
+        writer.SetFileName(str(temp))
+        writer.SetInputData(poly)
+        writer.SetDataModeToAppended()
+        writer.EncodeAppendedDataOff()  # raw binary, not base64
+        writer.SetCompressorTypeToZLib()
+        if not writer.Write():
+            raise OSError(f"{path}: VTK could not write the file")
+
+
+def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
+    """The collection file: (time, file name relative to it) per frame."""
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "  <Collection>",
+        *(
+            f'    <DataSet timestep="{t:.9g}" group="" part="0" file={quoteattr(name)}/>'
+            for t, name in entries
+        ),
+        "  </Collection>",
+        "</VTKFile>",
+    ]
+    with atomic_output(path) as temp:
+        temp.write_text("\n".join(lines) + "\n")
+
+
+def export_vtk(
+    recording: Recording,
+    folder: Path,
+    frames: range,
+    *,
+    stem: str,
+    force: bool = False,
+    on_frame: OnFrame | None = None,
+) -> Path:
+    """``folder/stem.pvd`` and ``folder/stem_NNNN.vtp``; returns the ``.pvd``."""
+    prepare_folder(folder, stem, (".pvd", ".vtp"), force)
+    names = sequence_names(stem, frames, ".vtp")
+    entries = []
+    for done, index in enumerate(frames, 1):
+        particles = read_particles(recording, index)
+        write_vtp(folder / names[index], particle_polydata(particles))
+        entries.append((particles.time, names[index]))
+        if on_frame:
+            on_frame(done, len(frames))
+    pvd = folder / f"{stem}.pvd"
+    write_pvd(pvd, entries)
+    return pvd

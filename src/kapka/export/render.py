@@ -45,6 +45,7 @@ from vtkmodules.vtkIOImage import vtkPNGWriter
 from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
 from vtkmodules.vtkRenderingCore import (
     vtkActor,
+    vtkCoordinate,
     vtkPolyDataMapper,
     vtkRenderer,
     vtkRenderWindow,
@@ -258,6 +259,18 @@ class Renderer:
         vtk_normals.SetName("Normals")
         poly.GetPointData().SetNormals(vtk_normals)
         self.polydata.ShallowCopy(poly)
+
+    def to_pixels(self, points: np.ndarray) -> np.ndarray:
+        """(column, row) in the picture of each 3D point (row 0 at the top)."""
+        self.renderer.ResetCameraClippingRange()
+        coordinate = vtkCoordinate()
+        coordinate.SetCoordinateSystemToWorld()
+        out = np.empty((len(points), 2))
+        for k, p in enumerate(np.asarray(points, float)):
+            coordinate.SetValue(*p)
+            x, y = coordinate.GetComputedDoubleDisplayValue(self.renderer)
+            out[k] = x, self.view.height - 1 - y
+        return out
 
     def _read_pixels(self) -> np.ndarray:
         w, h = self.view.width, self.view.height

@@ -114,12 +114,12 @@ def test_surface_command_writes_meshes_in_each_format(tmp_path, box_nk):
 
 
 def fluid_mask(picture):
-    """Pixels in colour (viridis) outside the colour legend at the bottom right: the
+    """Pixels in colour (viridis) outside the colour legend at the top right: the
     background is white, walls and text are grey."""
     h, w, _ = picture.shape
     picture = picture.astype(int)
     mask = picture.max(axis=2) - picture.min(axis=2) > 40
-    mask[int(0.85 * h) :, int(0.6 * w) :] = False
+    mask[: int(0.2 * h), int(0.6 * w) :] = False
     return mask
 
 
@@ -199,3 +199,19 @@ def test_bad_render_and_surface_requests_are_one_line_errors(tmp_path, box_nk, c
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("kapka: error: ") and message in lines[0]
     assert "Traceback" not in run.stderr
+
+
+def test_fast_2d_recording_renders_in_real_time_at_most_60_fps(tmp_path):
+    import imageio_ffmpeg
+
+    flat = tmp_path / "flat.nk"
+    kapka.simulate(kapka.load_scene("dam_break_2d", {"simulation.duration": 0.04}), flat)
+    with Recording.open(flat) as rec:
+        assert rec.scene.simulation.output_rate == 500.0 and len(rec) == 21
+    run = kapka_cli("render", str(flat), "--width", "320", "--height", "180", "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert "3 frames" in run.stdout  # every 10th of 21: frames 0, 10, 20
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "flat.mp4"))
+    assert next(reader)["fps"] == pytest.approx(50.0)
+    pictures = [np.frombuffer(f, np.uint8).reshape(180, 320, 3) for f in reader]
+    assert len(pictures) == 3 and all(fluid_mask(p).mean() > 0.01 for p in pictures)

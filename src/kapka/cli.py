@@ -665,6 +665,7 @@ class _FrameBar:
             disable=quiet,
         )
         self.task = None
+        self.done = 0
         self._started = time.perf_counter()
 
     def __enter__(self):
@@ -678,6 +679,7 @@ class _FrameBar:
         if self.task is None:
             self.bar.__enter__()
             self.task = self.bar.add_task("", total=total, rate="")
+        self.done = done
         rate = done / max(time.perf_counter() - self._started, 1e-9)
         self.bar.update(self.task, completed=done, rate=f"{rate:.1f}/s")
 
@@ -695,7 +697,7 @@ def _run_export(label: str, args, work):
         with Recording.open(args.file) as rec, _FrameBar(label, args.quiet) as bar:
             selected = select_frames(args.frames, len(rec))
             out = work(rec, selected, bar)
-            return out, selected, bar.seconds
+            return out, bar.done, bar.seconds
     except (RecordingError, ExportError) as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
@@ -714,8 +716,8 @@ def _surface_options(args):
     )
 
 
-def _done(what: str, out: Path, frames, seconds: float) -> int:
-    count = f"{len(frames)} frame" + ("s" if len(frames) != 1 else "")
+def _done(what: str, out: Path, frames: int, seconds: float) -> int:
+    count = f"{frames} frame" + ("s" if frames != 1 else "")
     print(f"{what}: {count} in {seconds:.1f} s -> {out}")
     return 0
 

@@ -46,6 +46,7 @@ from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
 from vtkmodules.vtkRenderingCore import (
     vtkActor,
     vtkCoordinate,
+    vtkLightKit,
     vtkPolyDataMapper,
     vtkRenderer,
     vtkRenderWindow,
@@ -53,8 +54,10 @@ from vtkmodules.vtkRenderingCore import (
 )
 
 MOVIE_SUFFIXES = (".mp4", ".mov", ".mkv")
+MAX_REAL_TIME_FPS = 60.0
 VIEW_ANGLE = 30.0  # degrees, vertical field of view
 FILL = 0.9  # the container fills this fraction of the picture's width or height
+TOP = 0.14  # the band at the top kept for the caption and the colour legend
 
 
 @dataclass
@@ -104,6 +107,7 @@ class Renderer:
         lower, upper = _box_3d(scene.container.min), _box_3d(scene.container.max)
         self.renderer = renderer = vtkRenderer()
         renderer.SetBackground(1.0, 1.0, 1.0)
+        vtkLightKit().AddLightsToRenderer(renderer)  # key, fill and back lights: lit tops
         self.window = window = vtkRenderWindow()
         window.SetOffScreenRendering(True)
         window.SetMultiSamples(0)  # multisampling multiplies the software rasteriser's work
@@ -148,9 +152,26 @@ class Renderer:
         renderer.AddViewProp(self.caption)
 
     def _place_camera(self, lower: np.ndarray, upper: np.ndarray, dimension: int) -> float:
-        """Aim the camera at the container; returns pixels per metre at the focal point."""
+        """Aim the camera at the container, which fills FILL of the picture below the top
+        band TOP (caption and legend); returns pixels per metre at the focal point."""
         view, camera = self.view, self.renderer.GetActiveCamera()
         centre = (lower + upper) / 2
+        aspect = view.width / view.height
+        camera.SetViewUp(0.0, 1.0, 0.0)
+        if dimension == 2:
+            camera.ParallelProjectionOn()
+            size = upper - lower
+            half_height = max(size[1] / (1 - TOP), size[0] / aspect) / 2 / FILL / view.zoom
+            camera.SetParallelScale(half_height)
+            lift = np.array([0.0, TOP * half_height, 0.0])
+            camera.SetFocalPoint(*(centre + lift))
+            camera.SetPosition(*(centre + lift + [0.0, 0.0, 10 * float(np.max(size))]))
+            self.renderer.ResetCameraClippingRange()
+            return view.height / (2 * half_height)
+        az, el = math.radians(view.azimuth), math.radians(view.elevation)
+        direction = np.array(
+            [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
+        )
         corners = np.array(
             [
                 [x, y, z]
@@ -159,27 +180,16 @@ class Renderer:
                 for z in (lower[2], upper[2])
             ]
         )
-        aspect = view.width / view.height
-        camera.SetFocalPoint(*centre)
-        camera.SetViewUp(0.0, 1.0, 0.0)
-        if dimension == 2:
-            camera.ParallelProjectionOn()
-            half = upper - lower
-            scale = max(half[1], half[0] / aspect) / 2 / FILL / view.zoom
-            camera.SetParallelScale(scale)
-            camera.SetPosition(centre[0], centre[1], centre[2] + 10 * float(np.max(half)))
-            self.renderer.ResetCameraClippingRange()
-            return view.height / (2 * scale)
-        az, el = math.radians(view.azimuth), math.radians(view.elevation)
-        direction = np.array(
-            [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
-        )
-        camera.SetViewAngle(VIEW_ANGLE)
         distance = _framing_distance(corners - centre, direction, aspect) / view.zoom
-        camera.SetPosition(*(centre + distance * direction))
+        tan_half = math.tan(math.radians(VIEW_ANGLE) / 2)
+        up = _camera_axes(direction)[1]
+        lift = TOP * tan_half * distance * up  # the box moves down, out of the top band
+        camera.SetViewAngle(VIEW_ANGLE)
+        camera.SetFocalPoint(*(centre + lift))
+        camera.SetPosition(*(centre + lift + distance * direction))
         camera.SetViewUp(0.0, 1.0, 0.0)
         self.renderer.ResetCameraClippingRange()
-        return view.height / (2 * distance * math.tan(math.radians(VIEW_ANGLE) / 2))
+        return view.height / (2 * distance * tan_half)
 
     def _default_range(self, frames: range | None) -> tuple[float, float]:
         """Speed: 0 to sqrt(2 g H), the speed of a fall through the container's height H;
@@ -205,9 +215,11 @@ class Renderer:
         bar.SetTitle(f"{self.view.colour_by} [{UNITS[self.view.colour_by]}]")
         bar.SetOrientationToHorizontal()
         bar.SetNumberOfLabels(5)
-        bar.SetPosition(0.62, 0.02)
+        bar.SetLabelFormat("%.3g")
+        bar.SetPosition(0.62, 0.84)  # top right: clear of the floor the fluid spreads on
         bar.SetWidth(0.35)
-        bar.SetHeight(0.1)
+        bar.SetHeight(0.14)
+        bar.SetVerticalTitleSeparation(6)
         for text in (bar.GetTitleTextProperty(), bar.GetLabelTextProperty()):
             text.SetColor(0.15, 0.15, 0.15)
             text.ShadowOff()
@@ -298,13 +310,29 @@ class Renderer:
         self.window.Finalize()
 
 
-def _framing_distance(corners: np.ndarray, direction: np.ndarray, aspect: float) -> float:
-    """The camera distance along ``direction`` at which the box corners (relative to the focal
-    point) just fill FILL of the picture (bisection: the fill shrinks as the camera backs off)."""
+def _thinning(fps: float) -> int:
+    """The smallest k that brings ``fps / k`` to MAX_REAL_TIME_FPS or below, preferring a
+    whole-numbered frame rate (500 fps: every 10th frame at 50 fps rather than 55.6)."""
+    least = math.ceil(fps / MAX_REAL_TIME_FPS)
+    for k in range(least, 2 * least + 1):
+        if abs(fps / k - round(fps / k)) < 1e-9:
+            return k
+    return least
+
+
+def _camera_axes(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, up, forward) unit vectors of a camera that looks along ``-direction``, y up."""
     forward = -direction / np.linalg.norm(direction)
     right = np.cross(forward, [0.0, 1.0, 0.0])
     right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
+    return right, np.cross(right, forward), forward
+
+
+def _framing_distance(corners: np.ndarray, direction: np.ndarray, aspect: float) -> float:
+    """The camera distance along ``direction`` at which the box corners (relative to the focal
+    point) just fill FILL of the picture's width or of its height below the top band
+    (bisection: the box shrinks in the picture as the camera backs off)."""
+    right, up, forward = _camera_axes(direction)
     x, y, depth = corners @ right, corners @ up, corners @ forward
     tan_half = math.tan(math.radians(VIEW_ANGLE) / 2) * FILL
 
@@ -313,7 +341,8 @@ def _framing_distance(corners: np.ndarray, direction: np.ndarray, aspect: float)
         if np.any(ahead <= 0):
             return False
         return bool(
-            np.all(np.abs(y) / ahead <= tan_half) and np.all(np.abs(x) / ahead <= tan_half * aspect)
+            np.all(np.abs(y) / ahead <= tan_half * (1 - TOP))
+            and np.all(np.abs(x) / ahead <= tan_half * aspect)
         )
 
     near, far = 1e-6, 1.0
@@ -400,8 +429,9 @@ def render_movie(
     force: bool = False,
     on_frame: OnFrame | None = None,
 ) -> Path:
-    """The selected frames as an H.264 movie; ``fps`` defaults to the recording's frame rate
-    divided by the frame step (real time)."""
+    """The selected frames as an H.264 movie. Without ``fps`` it plays in real time: at the
+    recording's frame rate over the frame step, thinned to every k-th frame where that would
+    exceed MAX_REAL_TIME_FPS (a 500 fps recording plays at 50 fps, every 10th frame)."""
     import imageio_ffmpeg
 
     if path.suffix.lower() not in MOVIE_SUFFIXES:
@@ -411,6 +441,9 @@ def render_movie(
     check_file(path, force)
     if fps is None:
         fps = recording.scene.simulation.output_rate / frames.step
+        if fps > MAX_REAL_TIME_FPS:
+            thin = _thinning(fps)
+            frames, fps = frames[::thin], fps / thin
     if not 0 < fps <= 240:
         raise ExportError(f"--fps {fps:g}: choose 1 to 240 frames per second")
     renderer = Renderer(recording, view, surface_options, frames)

@@ -22,11 +22,11 @@ dimension = 3
 duration = 0.25
 output_rate = 20.0
 [fluid]
-particle_radius = 0.01
+particle_radius = 0.005
 [container]
 min = [0.0, 0.0, 0.0]
 max = [0.2, 0.3, 0.2]
-[[blocks]]  # fills the floor: 10 x 5 x 10 particles
+[[blocks]]  # fills the floor: 20 x 10 x 20 particles
 min = [0.0, 0.0, 0.0]
 max = [0.2, 0.1, 0.2]
 """
@@ -66,7 +66,7 @@ def edge_use(triangles):
 
 def test_surface_of_a_resting_box_is_closed_with_the_box_volume(box_nk):
     with Recording.open(box_nk) as rec:
-        assert rec.frame(-1).position.shape[0] == 500
+        assert rec.frame(-1).position.shape[0] == 4000
         mesh = frame_surface(rec, len(rec) - 1, SurfaceOptions())
     undirected, directed = edge_use(mesh.triangles.astype(np.int64))
     assert np.all(undirected == 2)  # closed: every edge between exactly two triangles

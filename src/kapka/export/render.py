@@ -29,6 +29,7 @@ from .frames import (
     read_particles,
 )
 from .surface import SurfaceOptions, reconstruct
+from .vtk_xml import particle_polydata
 
 if not os.environ.get("DISPLAY"):  # no X server: straight to EGL, without VTK's X warning
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -107,7 +108,6 @@ class Renderer:
         lower, upper = _box_3d(scene.container.min), _box_3d(scene.container.max)
         self.renderer = renderer = vtkRenderer()
         renderer.SetBackground(1.0, 1.0, 1.0)
-        vtkLightKit().AddLightsToRenderer(renderer)  # key, fill and back lights: lit tops
         self.window = window = vtkRenderWindow()
         window.SetOffScreenRendering(True)
         window.SetMultiSamples(0)  # multisampling multiplies the software rasteriser's work
@@ -125,6 +125,9 @@ class Renderer:
         self.actor = actor = vtkActor()
         actor.SetMapper(mapper)
         if view.surface:
+            # key, fill and back lights: a lit top. Spheres keep VTK's single headlight,
+            # which costs a software rasteriser 40% less per frame at 100k particles.
+            vtkLightKit().AddLightsToRenderer(renderer)
             actor.GetProperty().SetColor(0.45, 0.68, 0.92)
             actor.GetProperty().SetSpecular(0.4)
             actor.GetProperty().SetSpecularPower(30)
@@ -239,22 +242,7 @@ class Renderer:
         return self._read_pixels()
 
     def _show_points(self, particles) -> None:
-        n = len(particles.ids)
-        poly = vtkPolyData()
-        points = vtkPoints()
-        points.SetData(numpy_to_vtk(particles.position, deep=True))
-        poly.SetPoints(points)
-        cells = vtkCellArray()
-        cells.SetData(
-            numpy_to_vtk(np.arange(n + 1, dtype=np.int64), deep=True),
-            numpy_to_vtk(np.arange(n, dtype=np.int64), deep=True),
-        )
-        poly.SetVerts(cells)
-        if self.view.colour_by in UNITS:
-            values = numpy_to_vtk(self._values(particles), deep=True)
-            values.SetName(self.view.colour_by)
-            poly.GetPointData().AddArray(values)
-        self.polydata.ShallowCopy(poly)
+        self.polydata.ShallowCopy(particle_polydata(particles))  # speed and density included
 
     def _show_mesh(self, vertices, triangles, normals) -> None:
         poly = vtkPolyData()

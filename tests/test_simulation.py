@@ -88,3 +88,14 @@ def test_two_dimensional_runs_stay_in_the_plane():
     kapka.simulate(scene, on_frame=lambda f, s: frames.append(f))
     assert frames[-1].position.shape[1] == 2 and frames[-1].velocity.shape[1] == 2
     assert np.isfinite(frames[-1].position).all()
+
+
+def test_kernels_avoid_numbas_tbb_threading_layer(tiny_cube):
+    """TBB's spinning workers slow small runs down 12x on two cores (kapka/sph/__init__.py)."""
+    import os
+
+    import numba
+
+    kapka.simulate(tiny_cube)
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        assert numba.threading_layer() in ("omp", "workqueue")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colours import UNITS, VIRIDIS, WATER
+from ..colours import UNITS, WATER, colour_map
 from ..recording import Recording
 from .frames import (
     ExportError,
@@ -40,7 +40,7 @@ import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text)
 import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL back end)
 from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
 from vtkmodules.vtkCommonCore import vtkLookupTable, vtkPoints, vtkUnsignedCharArray
-from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkImageData, vtkPolyData
 from vtkmodules.vtkFiltersSources import vtkCubeSource, vtkOutlineSource
 from vtkmodules.vtkIOImage import vtkPNGWriter
 from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
@@ -119,40 +119,45 @@ class Renderer:
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 
-        self.polydata = vtkPolyData()
-        self.mapper = mapper = vtkPolyDataMapper()
-        mapper.SetInputData(self.polydata)
-        self.actor = actor = vtkActor()
-        actor.SetMapper(mapper)
+        self.polydata = vtkPolyData()  # each frame's points or mesh is copied into it
+        self.mapper = vtkPolyDataMapper()
+        self.mapper.SetInputData(self.polydata)
+        self.actor = vtkActor()
+        self.actor.SetMapper(self.mapper)
         if view.surface:
-            # key, fill and back lights: a lit top. Spheres keep VTK's single headlight,
-            # which costs a software rasteriser 40% less per frame at 100k particles.
-            vtkLightKit().AddLightsToRenderer(renderer)
-            actor.GetProperty().SetColor(0.45, 0.68, 0.92)
-            actor.GetProperty().SetSpecular(0.4)
-            actor.GetProperty().SetSpecularPower(30)
-            mapper.ScalarVisibilityOff()
+            self._style_surface()
         else:
-            actor.GetProperty().SetRenderPointsAsSpheres(True)
-            actor.GetProperty().SetPointSize(self.point_size)
-            actor.GetProperty().SetColor(*(c / 255 for c in WATER))
-            if view.colour_by in UNITS:
-                low, high = view.value_range or self._default_range(frames)
-                self.lookup = _viridis(low, high)
-                mapper.SetLookupTable(self.lookup)
-                mapper.SetScalarRange(low, high)
-                mapper.SetScalarModeToUsePointFieldData()
-                mapper.SelectColorArray(view.colour_by)
-                mapper.SetColorModeToMapScalars()
-                renderer.AddViewProp(self._legend())
-            else:
-                mapper.ScalarVisibilityOff()
-        renderer.AddActor(actor)
-        self.caption = vtkTextActor()
-        self.caption.GetTextProperty().SetColor(0.15, 0.15, 0.15)
-        self.caption.GetTextProperty().SetFontSize(max(12, view.height // 36))
-        self.caption.SetPosition(12, view.height - 12 - max(12, view.height // 36) * 2)
+            self._style_particles(frames)
+        renderer.AddActor(self.actor)
+        self.caption = _caption(view.height)
         renderer.AddViewProp(self.caption)
+
+    def _style_surface(self) -> None:
+        # key, fill and back lights: a lit top. Spheres keep VTK's single headlight, which
+        # costs the software rasteriser 40% less per frame at 100k particles.
+        vtkLightKit().AddLightsToRenderer(self.renderer)
+        look = self.actor.GetProperty()
+        look.SetColor(0.45, 0.68, 0.92)
+        look.SetSpecular(0.4)
+        look.SetSpecularPower(30)
+        self.mapper.ScalarVisibilityOff()
+
+    def _style_particles(self, frames: range | None) -> None:
+        look, mapper, colour_by = self.actor.GetProperty(), self.mapper, self.view.colour_by
+        look.SetRenderPointsAsSpheres(True)
+        look.SetPointSize(self.point_size)
+        look.SetColor(*(c / 255 for c in WATER))
+        if colour_by not in UNITS:
+            mapper.ScalarVisibilityOff()
+            return
+        low, high = self.view.value_range or self._default_range(frames)
+        self.lookup = _viridis(low, high)
+        mapper.SetLookupTable(self.lookup)
+        mapper.SetScalarRange(low, high)
+        mapper.SetScalarModeToUsePointFieldData()
+        mapper.SelectColorArray(colour_by)
+        mapper.SetColorModeToMapScalars()
+        self.renderer.AddViewProp(self._legend())
 
     def _place_camera(self, lower: np.ndarray, upper: np.ndarray, dimension: int) -> float:
         """Aim the camera at the container, which fills FILL of the picture below the top
@@ -279,8 +284,6 @@ class Renderer:
         return vtk_to_numpy(pixels).reshape(h, w, 3)[::-1].copy()  # OpenGL rows run upwards
 
     def save_png(self, picture: np.ndarray, path: Path) -> None:
-        from vtkmodules.vtkCommonDataModel import vtkImageData
-
         h, w, _ = picture.shape
         image = vtkImageData()
         image.SetDimensions(w, h, 1)
@@ -375,14 +378,20 @@ def _viridis(low: float, high: float) -> vtkLookupTable:
     table = vtkLookupTable()
     table.SetNumberOfTableValues(256)
     table.SetRange(low, high)
-    t = np.linspace(0, 1, 256) * (len(VIRIDIS) - 1)
-    i = np.minimum(t.astype(int), len(VIRIDIS) - 2)
-    f = (t - i)[:, None]
-    colours = ((1 - f) * VIRIDIS[i] + f * VIRIDIS[i + 1]) / 255
-    for k, (r, g, b) in enumerate(colours):
+    for k, (r, g, b) in enumerate(colour_map(np.linspace(0.0, 1.0, 256), 0.0, 1.0) / 255):
         table.SetTableValue(k, r, g, b, 1.0)
     table.Build()
     return table
+
+
+def _caption(height: int) -> vtkTextActor:
+    """The text at the top left (scene name and time, set per frame)."""
+    caption = vtkTextActor()
+    size = max(12, height // 36)
+    caption.GetTextProperty().SetColor(0.15, 0.15, 0.15)
+    caption.GetTextProperty().SetFontSize(size)
+    caption.SetPosition(12, height - 12 - 2 * size)
+    return caption
 
 
 def render_picture(

@@ -186,6 +186,7 @@ def test_render_command_writes_a_movie_and_a_picture(tmp_path, cube_nk):
         (["render", "{box}", "--frame", "0", "-o", "a.jpg"], "a picture is written as .png"),
         (["render", "{box}", "--range", "1:x"], "expected LOW:HIGH"),
         (["surface", "{box}", "--iso", "0"], "surface iso must be at least"),
+        (["render", "{box}", "--surface", "--cube-size", "0"], "cube size must be at least"),
     ],
 )
 def test_bad_render_and_surface_requests_are_one_line_errors(tmp_path, box_nk, command, message):

@@ -103,6 +103,8 @@ class Renderer:
             raise ExportError(f"{recording.path}: --surface needs a 3D recording")
         self.recording, self.view = recording, view
         self.surface_options = surface_options or SurfaceOptions()
+        if view.surface:
+            self.surface_options.check()
         scene = recording.scene
         self.diameter = particle_diameter(recording)
         lower, upper = _box_3d(scene.container.min), _box_3d(scene.container.max)

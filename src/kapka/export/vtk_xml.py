@@ -97,13 +97,13 @@ def export_vtk(
     """``folder/stem.pvd`` and ``folder/stem_NNNN.vtp``; returns the ``.pvd``."""
     prepare_folder(folder, stem, (".pvd", ".vtp"), force)
     names = sequence_names(stem, frames, ".vtp")
+    pvd = folder / f"{stem}.pvd"
     entries = []
     for done, index in enumerate(frames, 1):
         particles = read_particles(recording, index)
         write_vtp(folder / names[index], particle_polydata(particles))
         entries.append((particles.time, names[index]))
+        write_pvd(pvd, entries)  # after every frame: an interrupted export still opens
         if on_frame:
             on_frame(done, len(frames))
-    pvd = folder / f"{stem}.pvd"
-    write_pvd(pvd, entries)
     return pvd

@@ -115,9 +115,9 @@ class Renderer:
         window.SetMultiSamples(0)  # multisampling multiplies the software rasteriser's work
         window.SetSize(view.width, view.height)
         window.AddRenderer(renderer)
-        renderer.AddActor(_outline_actor(lower, upper))
+        renderer.AddActor(_box_actor(lower, upper, solid=False))
         for box in scene.obstacles:
-            renderer.AddActor(_box_actor(_box_3d(box.min), _box_3d(box.max)))
+            renderer.AddActor(_box_actor(_box_3d(box.min), _box_3d(box.max), solid=True))
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 
@@ -353,26 +353,16 @@ def _box_3d(corner) -> np.ndarray:
     return out
 
 
-def _outline_actor(lower: np.ndarray, upper: np.ndarray) -> vtkActor:
-    outline = vtkOutlineSource()
-    outline.SetBounds(lower[0], upper[0], lower[1], upper[1], lower[2], upper[2])
+def _box_actor(lower: np.ndarray, upper: np.ndarray, solid: bool) -> vtkActor:
+    """A grey box: solid (an obstacle) or its twelve edges (the container)."""
+    box = vtkCubeSource() if solid else vtkOutlineSource()
+    box.SetBounds(lower[0], upper[0], lower[1], upper[1], lower[2], upper[2])
     mapper = vtkPolyDataMapper()
-    mapper.SetInputConnection(outline.GetOutputPort())
+    mapper.SetInputConnection(box.GetOutputPort())
     actor = vtkActor()
     actor.SetMapper(mapper)
-    actor.GetProperty().SetColor(0.35, 0.35, 0.35)
+    actor.GetProperty().SetColor(*((0.6,) * 3 if solid else (0.35,) * 3))
     actor.GetProperty().SetLineWidth(2.0)
-    return actor
-
-
-def _box_actor(lower: np.ndarray, upper: np.ndarray) -> vtkActor:
-    cube = vtkCubeSource()
-    cube.SetBounds(lower[0], upper[0], lower[1], upper[1], lower[2], upper[2])
-    mapper = vtkPolyDataMapper()
-    mapper.SetInputConnection(cube.GetOutputPort())
-    actor = vtkActor()
-    actor.SetMapper(mapper)
-    actor.GetProperty().SetColor(0.6, 0.6, 0.6)
     return actor
 
 

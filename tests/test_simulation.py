@@ -99,3 +99,17 @@ def test_kernels_avoid_numbas_tbb_threading_layer(tiny_cube):
     kapka.simulate(tiny_cube)
     if "NUMBA_THREADING_LAYER" not in os.environ:
         assert numba.threading_layer() in ("omp", "workqueue")
+
+
+def test_dfsph_runs_are_not_stopped_for_a_stiffness_they_do_not_use():
+    """WCSPH's blow-up bound is ten times its speed of sound sqrt(k / rho0); DFSPH ignores k,
+    so its bound comes from the scene's fall height instead (simulation._speed_limit)."""
+    scene = kapka.load_scene(
+        "dam_break_2d",
+        {"simulation.solver": "dfsph", "fluid.stiffness": 10.0, "simulation.duration": 0.1},
+    )
+    frames = []
+    stats = kapka.simulate(scene, on_frame=lambda frame, sim: frames.append(frame))
+    assert stats.status == "completed"
+    fastest = max(np.linalg.norm(f.velocity, axis=1).max() for f in frames)
+    assert fastest > 10 * math.sqrt(10.0 / 1000.0)  # past the bound WCSPH would apply

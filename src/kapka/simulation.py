@@ -146,6 +146,7 @@ class Simulation:
                 d.max_iterations,
                 lattice_neighbours(self.dimension, diameter, self.h),
             )
+        self.speed_limit = self._speed_limit()
         self.iterations = (0, 0)  # density and divergence solver iterations of the last step
         self._dfsph_dt_limit: float | None = None  # step cap while recovering from a rejection
         self.density_error = 0.0  # average density error the last step achieved
@@ -386,18 +387,38 @@ class Simulation:
             )
         return mean_error
 
+    def _speed_limit(self) -> float:
+        """The speed no particle of a sound run reaches. WCSPH: ten times its speed of sound
+        sqrt(k gamma / rho0). DFSPH, which has no speed of sound (it ignores the stiffness):
+        ten times the fastest start plus a fall through the container's height,
+        sqrt(v0^2 + 2 g H), and at least 10 m/s."""
+        if self.dfsph is None:
+            return 10.0 * self.sound_speed
+        scene = self.scene
+        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
+        height = scene.container.max[1] - scene.container.min[1]
+        return 10.0 * max(math.sqrt(v0**2 + 2.0 * scene.gravity * height), 1.0)
+
     def _check_motion(self, v_max: float, a_max: float) -> None:
         if not (math.isfinite(v_max) and math.isfinite(a_max)):
             self._blowup(
                 "a velocity or acceleration became infinite or NaN",
                 "the time step is too large (lower simulation.cfl or simulation.max_time_step)",
             )
-        if v_max > 10.0 * self.sound_speed:
+        if v_max <= self.speed_limit:
+            return
+        if self.dfsph is None:
             self._blowup(
                 f"the fastest particle moves at {v_max:.3g} m/s, ten times the speed "
                 f"of sound {self.sound_speed:.3g} m/s",
                 "fluid.stiffness is too low or the time step too large",
             )
+        self._blowup(
+            f"the fastest particle moves at {v_max:.3g} m/s, ten times what a fall through "
+            "the container reaches",
+            "the time step is too large for the solver (lower simulation.cfl) or "
+            "dfsph.max_iterations too small",
+        )
 
     def _blowup(self, what: str, cause: str) -> None:
         raise SimulationBlowup(

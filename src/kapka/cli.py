@@ -505,7 +505,10 @@ def cmd_info(args) -> int:
     ):
         if key in fluid:
             rows.append((f"fluid.{key}", f"{fluid[key]:g}"))
-    rows.append(("simulation.duration", f"{scene.get('simulation', {}).get('duration', 0):g} s"))
+    settings = scene.get("simulation", {})
+    rows.append(("simulation.duration", f"{settings.get('duration', 0):g} s"))
+    if "output_rate" in settings:  # the frame rate exports and movies play at
+        rows.append(("simulation.output_rate", f"{settings['output_rate']:g} frames/s"))
     rows += [("kapka version", info.kapka_version), ("created", info.created)]
     width = max(len(k) for k, _ in rows)
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))

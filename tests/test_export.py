@@ -13,7 +13,8 @@ pxr = pytest.importorskip("pxr", reason="the export extra (usd-core) is not inst
 plyfile = pytest.importorskip("plyfile", reason="plyfile (test extra) is not installed")
 pytest.importorskip("vtkmodules", reason="the export extra (vtk) is not installed")
 
-from kapka.export.frames import ExportError, atomic_output, select_frames  # noqa: E402
+from kapka.export.frames import ExportError, select_frames  # noqa: E402
+from kapka.files import atomic_output  # noqa: E402
 from kapka.recording import Recording  # noqa: E402
 
 

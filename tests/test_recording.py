@@ -107,9 +107,8 @@ def _wait_for_frames(path, count, timeout=120):
     raise AssertionError(f"{path} never reached {count} frames")
 
 
-@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
-def test_killed_writer_leaves_every_flushed_frame_intact(tmp_path, how):
-    path = tmp_path / "killed.nk"
+def _interrupted_run(path, how):
+    """Run the 2D dam break into ``path`` and send ``how`` after six frames; (proc, stderr)."""
     overrides = ["--set", "simulation.duration=5"]
     proc = subprocess.Popen(
         [
@@ -131,9 +130,16 @@ def test_killed_writer_leaves_every_flushed_frame_intact(tmp_path, how):
         _wait_for_frames(path, 6)
         time.sleep(0.3)
         os.kill(proc.pid, how)
-        out, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
+    return proc, err
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
+def test_killed_writer_leaves_every_flushed_frame_intact(tmp_path, how):
+    path = tmp_path / "killed.nk"
+    proc, err = _interrupted_run(path, how)
     with kapka.Recording.open(path) as rec:
         n = rec.frame_count
         assert n >= 6
@@ -154,3 +160,30 @@ def test_killed_writer_leaves_every_flushed_frame_intact(tmp_path, how):
     else:
         assert proc.returncode == 130 and status == "stopped"
         assert "Traceback" not in err
+
+
+def test_repair_makes_a_killed_writers_file_plain_hdf5(tmp_path):
+    path = tmp_path / "killed.nk"
+    _interrupted_run(path, signal.SIGKILL)
+    with pytest.raises(OSError):  # only a reader in SWMR mode gets into the killed file
+        h5py.File(path, "r")
+    run = subprocess.run(
+        [sys.executable, "-m", "kapka", "repair", str(path)], capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    repaired = tmp_path / "killed_repaired.nk"
+    with h5py.File(repaired, "r") as plain:  # any HDF5 tool opens the copy
+        assert plain.attrs["format"] == "kapka recording"
+    with kapka.Recording.open(path) as old, kapka.Recording.open(repaired) as new:
+        assert new.frame_count == old.frame_count >= 6
+        assert f"{new.frame_count} frames" in run.stdout
+        for i in range(new.frame_count):
+            np.testing.assert_array_equal(new.frame(i).position, old.frame(i).position)
+            np.testing.assert_array_equal(new.frame(i).velocity, old.frame(i).velocity)
+        np.testing.assert_array_equal(new.times, old.times)
+        assert new.status == "stopped" and "killed or crashed" in new.message
+        assert new.info().summary["steps"] == old.frame_table("step")[-1]
+    again = subprocess.run(
+        [sys.executable, "-m", "kapka", "repair", str(path)], capture_output=True, text=True
+    )
+    assert again.returncode == 2 and "--force" in again.stderr

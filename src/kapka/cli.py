@@ -94,6 +94,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     gui.add_argument("--dir", default=".", help="folder of scenes and recordings")
 
+    repair = sub.add_parser(
+        "repair",
+        help="copy a recording whose writer was killed into a plain HDF5 file",
+        description="Copy every intact frame of a recording into a new file that any HDF5 "
+        "tool opens (a file whose writer was killed opens only in single-writer/"
+        "multiple-reader mode, which kapka uses but h5dump and ParaView do not).",
+    )
+    repair.add_argument("file", help="an .nk recording")
+    repair.add_argument("-o", "--output", help="the copy (default FILE_repaired.nk)")
+    repair.add_argument("--force", action="store_true", help="overwrite an existing copy")
+
     probes = sub.add_parser("probes", help="print or export a recording's probe values")
     probes.add_argument("file", help="an .nk recording")
     probes.add_argument("--csv", metavar="OUT", help="write a CSV file instead of printing")
@@ -515,6 +526,21 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_repair(args) -> int:
+    from .recording import RecordingError, repair
+
+    source = Path(args.file)
+    target = Path(args.output) if args.output else source.with_name(f"{source.stem}_repaired.nk")
+    try:
+        frames = repair(source, target, force=args.force)
+    except (RecordingError, FileExistsError) as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"{target}: cannot write: {exc}") from None
+    print(f"repaired: {frames} frames -> {target}")
+    return 0
+
+
 def cmd_probes(args) -> int:
     from .recording import Recording, RecordingError
 
@@ -849,6 +875,7 @@ COMMANDS = {
     "gui": cmd_gui,
     "play": cmd_play,
     "probes": cmd_probes,
+    "repair": cmd_repair,
     "scenes": cmd_scenes,
     "scene": cmd_scene,
     "export": cmd_export,

@@ -20,6 +20,7 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .files import atomic_output
 from .scene import Scene, SceneError, scene_from_dict
 from .simulation import Frame, RunStats
 
@@ -360,6 +361,56 @@ class Recording:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = False) -> int:
+    """Copy the intact frames of ``source`` into a plain (non-SWMR) ``target`` that every
+    HDF5 tool opens, such as a file whose writer was killed (which only a reader with
+    ``swmr=True`` gets into). A file still marked ``running`` becomes ``stopped``, with a
+    message saying so. Returns the frames copied."""
+    source, target = Path(source), Path(target)
+    if target.exists() and not force:
+        raise FileExistsError(f"{target} exists; use --force to overwrite it")
+    if target.resolve() == source.resolve():
+        raise RecordingError(f"{target}: write the repaired copy to another file")
+    with Recording.open(source) as rec:
+        n = rec.frame_count
+        rows = int(rec.frame_table("offset")[-1] + rec.frame_table("count")[-1]) if n else 0
+        file = rec._file
+        with atomic_output(target) as temp, h5py.File(temp, "w", libver="latest") as out:
+            out.attrs.update(dict(file.attrs))
+            for name in FRAME_FIELDS:
+                _copy_rows(file["frames"][name], out, f"frames/{name}", n)
+            for name in ("id", "position", "velocity", "density"):
+                _copy_rows(file["particles"][name], out, f"particles/{name}", rows)
+            if "probes" in file:
+                _copy_rows(file["probes"], out, "probes", n).attrs.update(
+                    dict(file["probes"].attrs)
+                )
+            out.create_dataset("boundary/position", data=rec.boundary)
+            status, message = rec.status, rec.message
+            summary = file["summary"][:]
+            if status == "running":
+                status = "stopped"
+                message = (
+                    f"repaired by kapka {__version__}: the writer never closed the file "
+                    f"(killed or crashed); {n} intact frames recovered"
+                )
+                steps = rec.frame_table("step")
+                summary[:2] = (steps[-1], rec.frame_table("wall_time")[-1]) if n else (0, 0)
+            out.create_dataset("status", data=np.array([status.encode()], f"S{STATUS_LENGTH}"))
+            out.create_dataset(
+                "message", data=np.array([message.encode()[:MESSAGE_LENGTH]], f"S{MESSAGE_LENGTH}")
+            )
+            out.create_dataset("summary", data=summary).attrs["fields"] = ",".join(SUMMARY_FIELDS)
+    return n
+
+
+def _copy_rows(ds: h5py.Dataset, out: h5py.File, name: str, rows: int) -> h5py.Dataset:
+    """The first ``rows`` rows of ``ds`` as a growable dataset of the same layout."""
+    return out.create_dataset(
+        name, data=ds[:rows], maxshape=(None, *ds.shape[1:]), chunks=ds.chunks
+    )
 
 
 def _short(exc: Exception) -> str:

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,15 +135,3 @@ def prepare_folder(folder: Path, stem: str, suffixes: tuple[str, ...], force: bo
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ExportError(f"{folder}: cannot create folder: {exc.strerror}") from None
-
-
-@contextlib.contextmanager
-def atomic_output(path: Path) -> Iterator[Path]:
-    """A temporary name next to ``path`` that becomes ``path`` only when the block succeeds:
-    an interrupted export never leaves a truncated file under the final name."""
-    temp = path.with_name(f".{path.stem}.partial{path.suffix}")
-    try:
-        yield temp
-        os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import atomic_output
+from ..files import atomic_output
 
 
 def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray, normals: np.ndarray):

@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
     OnFrame,
     Particles,
-    atomic_output,
     prepare_folder,
     read_particles,
     sequence_names,

@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from ..colours import UNITS, WATER, colour_map
+from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
     ExportError,
     OnFrame,
-    atomic_output,
     check_file,
     particle_diameter,
     read_particles,

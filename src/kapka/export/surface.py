@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
     ExportError,
     OnFrame,
-    atomic_output,
     check_file,
     particle_diameter,
     prepare_folder,

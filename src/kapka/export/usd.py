@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
+from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
     ExportError,
     OnFrame,
     Particles,
-    atomic_output,
     check_file,
     particle_diameter,
     read_particles,

@@ -17,11 +17,11 @@ from vtkmodules.vtkCommonCore import vtkPoints
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
 from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
 
+from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
     OnFrame,
     Particles,
-    atomic_output,
     prepare_folder,
     read_particles,
     sequence_names,

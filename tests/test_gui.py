@@ -137,6 +137,20 @@ def test_simulate_tab_runs_the_cube_with_the_parameter_set(serve, page, tmp_path
         assert rec.frame_count == 25
 
 
+def test_the_solver_chosen_in_the_form_runs(serve, page, tmp_path):
+    open_gui(page, serve("gui", "--dir", "."))
+    page.get_by_label("Solver").click()
+    page.get_by_role("option", name="dfsph", exact=True).click()
+    page.get_by_label("Duration [s]").fill("0.05")
+    page.keyboard.press("Tab")
+    page.wait_for_function("() => true")
+    page.get_by_role("button", name="Start", exact=True).click()
+    page.get_by_text("Completed.").wait_for(timeout=90_000)
+    with kapka.Recording.open(tmp_path / "simulation.nk") as rec:
+        assert rec.scene.simulation.solver == "dfsph" and rec.scene.simulation.duration == 0.05
+        assert rec.frame_table("iterations").max() > 0  # DFSPH's solver iterations recorded
+
+
 def test_invalid_values_are_refused_and_nothing_starts(serve, page, tmp_path):
     open_gui(page, serve("gui", "--dir", "."))
     page.get_by_label("Particle size [m]").fill("-0.01")

@@ -94,6 +94,11 @@ class SimulateTab:
             )
             handle.on_update(self._edited(key))
             self.inputs[key] = handle
+        solver = fields["simulation.solver"]
+        self.solver = gui.add_dropdown(
+            "Solver", solver.choices, initial_value=solver.default, hint=solver.doc
+        )
+        self.solver.on_update(lambda _: self._validate())
         self.gravity = gui.add_checkbox("Gravity", True, hint="Gravity along -y on or off")
         self.gravity.on_update(lambda _: self._validate())
         self.output = gui.add_text(
@@ -141,6 +146,7 @@ class SimulateTab:
                 handle.step, handle.precision = _step_and_precision(value)
                 handle.value = value
             self.gravity.value = scene.gravity > 0
+            self.solver.value = scene.simulation.solver
         finally:
             self._filling = False
         self._spacing_edited = False
@@ -167,6 +173,8 @@ class SimulateTab:
             if key == "fluid.spacing" and not self._spacing_edited:
                 continue
             items.append(f"{key}={float(handle.value)!r}")
+        if self.scene is not None and self.solver.value != self.scene.simulation.solver:
+            items.append(f"simulation.solver={self.solver.value}")
         if not self.gravity.value:
             items.append("gravity=0.0")
         elif self.scene is not None and self.scene.gravity == 0:

@@ -11,6 +11,7 @@ writer was killed.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import os
 import tomllib
 from dataclasses import dataclass
@@ -311,8 +312,10 @@ class Recording:
     def boundary(self) -> np.ndarray:
         return self._file["boundary/position"][:]
 
-    @property
+    @functools.cached_property
     def scene(self) -> Scene:
+        """The scene the run was made of, parsed once from the stored TOML (which the writer
+        sets at creation and never changes)."""
         try:
             return scene_from_dict(tomllib.loads(self.scene_toml), f"{self.path} (scene)")
         except (tomllib.TOMLDecodeError, SceneError) as exc:

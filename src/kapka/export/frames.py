@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry import to_3d
 from ..recording import Recording
 from ..simulation import Frame
 
@@ -63,8 +64,8 @@ class Particles:
         return cls(
             frame.time,
             np.asarray(frame.ids, np.int32),
-            _as_3d(frame.position),
-            _as_3d(frame.velocity),
+            to_3d(frame.position).astype(np.float32, copy=False),
+            to_3d(frame.velocity).astype(np.float32, copy=False),
             np.asarray(frame.density, np.float32),
         )
 
@@ -75,15 +76,6 @@ class Particles:
 
 def read_particles(recording: Recording, index: int) -> Particles:
     return Particles.from_frame(recording.frame(index))
-
-
-def _as_3d(values: np.ndarray) -> np.ndarray:
-    values = np.asarray(values, np.float32)
-    if values.shape[1] == 3:
-        return np.ascontiguousarray(values)
-    out = np.zeros((len(values), 3), np.float32)
-    out[:, : values.shape[1]] = values
-    return out
 
 
 def particle_diameter(recording: Recording) -> float:

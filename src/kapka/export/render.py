@@ -20,6 +20,7 @@ import numpy as np
 
 from ..colours import UNITS, WATER, colour_map
 from ..files import atomic_output
+from ..geometry import box_corners, to_3d
 from ..recording import Recording
 from .frames import (
     ExportError,
@@ -107,7 +108,7 @@ class Renderer:
             self.surface_options.check()
         scene = recording.scene
         self.diameter = particle_diameter(recording)
-        lower, upper = _box_3d(scene.container.min), _box_3d(scene.container.max)
+        lower, upper = to_3d(scene.container.min), to_3d(scene.container.max)
         self.renderer = renderer = vtkRenderer()
         renderer.SetBackground(1.0, 1.0, 1.0)
         self.window = window = vtkRenderWindow()
@@ -117,7 +118,7 @@ class Renderer:
         window.AddRenderer(renderer)
         renderer.AddActor(_box_actor(lower, upper, solid=False))
         for box in scene.obstacles:
-            renderer.AddActor(_box_actor(_box_3d(box.min), _box_3d(box.max), solid=True))
+            renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=True))
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 
@@ -182,14 +183,7 @@ class Renderer:
         direction = np.array(
             [math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)]
         )
-        corners = np.array(
-            [
-                [x, y, z]
-                for x in (lower[0], upper[0])
-                for y in (lower[1], upper[1])
-                for z in (lower[2], upper[2])
-            ]
-        )
+        corners = box_corners(lower, upper)
         distance = _framing_distance(corners - centre, direction, aspect) / view.zoom
         tan_half = math.tan(math.radians(VIEW_ANGLE) / 2)
         up = _camera_axes(direction)[1]
@@ -345,12 +339,6 @@ def _framing_distance(corners: np.ndarray, direction: np.ndarray, aspect: float)
         middle = (near + far) / 2
         near, far = (near, middle) if fits(middle) else (middle, far)
     return far
-
-
-def _box_3d(corner) -> np.ndarray:
-    out = np.zeros(3)
-    out[: len(corner)] = corner
-    return out
 
 
 def _box_actor(lower: np.ndarray, upper: np.ndarray, solid: bool) -> vtkActor:

@@ -8,6 +8,7 @@ import numpy as np
 import viser
 
 from ..colours import UNITS, VIRIDIS, WATER, colour_map
+from ..geometry import box_corners, to_3d
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
@@ -22,12 +23,7 @@ def subsample(count: int, limit: int = MAX_POINTS) -> slice | np.ndarray:
 
 def box_edges(lower, upper) -> np.ndarray:
     """The 12 edges of a box as (12, 2, 3) line segments (2D boxes get z = 0)."""
-    lo = np.zeros(3)
-    hi = np.zeros(3)
-    lo[: len(lower)], hi[: len(upper)] = lower, upper
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
+    corners = box_corners(lower, upper)
     pairs = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
     return np.array([[corners[a], corners[b]] for a, b in pairs], np.float32)
 
@@ -61,10 +57,7 @@ class FluidView:
             "/walls", np.concatenate(edges), colors=(90, 90, 90), line_width=1.5
         )
         self._point_size = 2.0 * scene.fluid.particle_radius
-        centre = np.zeros(3)
-        centre[: scene.dimension] = (
-            np.asarray(scene.container.min) + np.asarray(scene.container.max)
-        ) / 2
+        centre = (to_3d(scene.container.min) + to_3d(scene.container.max)) / 2
         size = float(np.max(np.asarray(scene.container.max) - np.asarray(scene.container.min)))
         self.target = centre
         self.camera_offset = (
@@ -94,9 +87,7 @@ class FluidView:
         if owner != self.owner:
             return
         pick = subsample(len(position))
-        points = np.zeros((len(position), 3), np.float32)
-        points[:, : position.shape[1]] = position
-        points = points[pick]
+        points = to_3d(position[pick]).astype(np.float32, copy=False)
         values, low, high = None, 0.0, 0.0
         if colour_by in UNITS:
             values = (

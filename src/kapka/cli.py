@@ -769,8 +769,7 @@ def cmd_export(args) -> int:
         if args.format == "usd":
             return usd.export_usd(rec, out, frames, **common)
         if args.format == "ply":
-            export_ply(rec, out, frames, stem=source.stem, **common)
-            return out
+            return export_ply(rec, out, frames, stem=source.stem, **common)
         return vtk_xml.export_vtk(rec, out, frames, stem=source.stem, **common)
 
     written, frames, seconds = _run_export(f"export {args.format}", args, work)

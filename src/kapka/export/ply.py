@@ -77,15 +77,12 @@ def export_ply(
     stem: str,
     force: bool = False,
     on_frame: OnFrame | None = None,
-) -> list[Path]:
-    """One ``stem_NNNN.ply`` of particles per selected frame in ``folder``."""
+) -> Path:
+    """One ``stem_NNNN.ply`` of particles per selected frame in ``folder``; returns it."""
     prepare_folder(folder, stem, (".ply",), force)
     names = sequence_names(stem, frames, ".ply")
-    written = []
     for done, index in enumerate(frames, 1):
-        path = folder / names[index]
-        write_ply(path, particle_properties(read_particles(recording, index)))
-        written.append(path)
+        write_ply(folder / names[index], particle_properties(read_particles(recording, index)))
         if on_frame:
             on_frame(done, len(frames))
-    return written
+    return folder

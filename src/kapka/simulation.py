@@ -21,6 +21,10 @@ from .sph.kernels import cubic_w, kernel_constant
 from .sph.time_step import max_norms, stable_time_step, symplectic_euler
 
 PHASES = ("neighbours", "density", "forces", "pressure solve", "integrate")
+DFSPH_UNSTABLE = (  # the likely cause of a DFSPH run going unstable
+    "the time step is too large for the solver (lower simulation.cfl) or "
+    "dfsph.max_iterations too small"
+)
 
 
 class SimulationBlowup(RuntimeError):
@@ -329,14 +333,12 @@ class Simulation:
             self.v[:] = v_start
             solver.kappa_density[:] = kappa_start
             dt *= 0.5
-        # let the step grow back gently after a rejection, freely otherwise
-        self._dfsph_dt_limit = None if converged and self._dfsph_dt_limit is None else 1.5 * dt
-        if (
-            converged
-            and self._dfsph_dt_limit is not None
-            and self._dfsph_dt_limit > self.scene.simulation.max_time_step
-        ):
-            self._dfsph_dt_limit = None
+        # after a rejection the step grows back by at most 1.5x a step, until the cap passes
+        # simulation.max_time_step; otherwise the CFL step alone decides
+        if not converged or self._dfsph_dt_limit is not None:
+            limit = 1.5 * dt
+            grown = converged and limit > self.scene.simulation.max_time_step
+            self._dfsph_dt_limit = None if grown else limit
         self.p[:] = mat.rest_density * (solver.kappa_density + solver.kappa_divergence)
         t = self._phase("pressure solve", t)
         self.x += dt * self.v
@@ -377,8 +379,7 @@ class Simulation:
                 f"fluid.stiffness = {self.scene.fluid.stiffness:g} Pa is too low for this "
                 "flow; try k >= rho0 (10 v_max)^2"
                 if self.dfsph is None
-                else "the time step is too large for the solver (lower simulation.cfl) or "
-                "dfsph.max_iterations too small"
+                else DFSPH_UNSTABLE
             )
             self._blowup(
                 f"average compression {100 * mean_error:.1f}% exceeds "
@@ -416,8 +417,7 @@ class Simulation:
         self._blowup(
             f"the fastest particle moves at {v_max:.3g} m/s, ten times what a fall through "
             "the container reaches",
-            "the time step is too large for the solver (lower simulation.cfl) or "
-            "dfsph.max_iterations too small",
+            DFSPH_UNSTABLE,
         )
 
     def _blowup(self, what: str, cause: str) -> None:

@@ -226,7 +226,9 @@ class DFSPH:
                 iterations >= self.max_iterations
             ):
                 break
-            kappa_update(source.astype(np.float32), self.alpha, scale, step, kappa_total)
+            kappa_update(
+                source.astype(np.float32, copy=False), self.alpha, scale, step, kappa_total
+            )
             apply_kappa(v, *args, step, dt)
             iterations += 1
         if density:

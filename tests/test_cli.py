@@ -6,26 +6,11 @@ import sys
 import tomllib
 
 import pytest
+from helpers import assert_one_line_error, kapka_cli
 
 import kapka
 
 SHORT = ["--set", "simulation.duration=0.05", "--set", "blocks.0.count=[6,6,6]"]
-
-
-def kapka_cli(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "kapka", *args], capture_output=True, text=True, cwd=cwd, timeout=300
-    )
-
-
-def assert_one_line_error(result, *fragments):
-    assert result.returncode != 0
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert lines[0].startswith("kapka: error: ")
-    assert "Traceback" not in result.stderr + result.stdout
-    for fragment in fragments:
-        assert fragment in lines[0]
 
 
 def test_simulate_default_output_summary_and_info(tmp_path):

@@ -1,7 +1,5 @@
 """kapka export: each format read back by an independent reader matches the recording."""
 
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -13,15 +11,11 @@ pxr = pytest.importorskip("pxr", reason="the export extra (usd-core) is not inst
 plyfile = pytest.importorskip("plyfile", reason="plyfile (test extra) is not installed")
 pytest.importorskip("vtkmodules", reason="the export extra (vtk) is not installed")
 
+from helpers import assert_one_line_error, kapka_cli  # noqa: E402
+
 from kapka.export.frames import ExportError, select_frames  # noqa: E402
 from kapka.files import atomic_output  # noqa: E402
 from kapka.recording import Recording  # noqa: E402
-
-
-def kapka_cli(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "kapka", *args], capture_output=True, text=True, cwd=cwd, timeout=600
-    )
 
 
 @pytest.fixture(scope="module")
@@ -190,8 +184,7 @@ def test_existing_output_is_kept_without_force(tmp_path, cube_nk):
 def test_bad_requests_are_one_line_errors(tmp_path, cube_nk, args, message):
     run = kapka_cli("export", str(cube_nk), *args, cwd=tmp_path)
     assert run.returncode == 2
-    lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("kapka: error: ") and message in lines[0]
+    assert_one_line_error(run, message)
     assert list(tmp_path.iterdir()) == []
 
 

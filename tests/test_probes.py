@@ -1,10 +1,8 @@
 """Probes: wall pressure and free-surface height, recorded per frame, printed by kapka probes."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from helpers import kapka_cli
 
 import kapka
 
@@ -33,12 +31,6 @@ def test_probes_measure_a_column_at_rest(tmp_path):
     assert late[1] == pytest.approx(rho_g_h / 2, rel=0.05)
     assert late[2] == pytest.approx(0.4, abs=scene.spacing)
     assert late[3] == 0.0  # the line's bottom: no fluid there
-
-
-def kapka_cli(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "kapka", *args], capture_output=True, text=True, cwd=cwd, timeout=300
-    )
 
 
 def test_probes_command_prints_and_writes_csv(tmp_path):

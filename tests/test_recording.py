@@ -9,6 +9,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+from helpers import assert_one_line_error, kapka_cli
 
 import kapka
 from kapka.recording import RecordingError, RecordingWriter
@@ -167,9 +168,7 @@ def test_repair_makes_a_killed_writers_file_plain_hdf5(tmp_path):
     _interrupted_run(path, signal.SIGKILL)
     with pytest.raises(OSError):  # only a reader in SWMR mode gets into the killed file
         h5py.File(path, "r")
-    run = subprocess.run(
-        [sys.executable, "-m", "kapka", "repair", str(path)], capture_output=True, text=True
-    )
+    run = kapka_cli("repair", str(path))
     assert run.returncode == 0, run.stderr
     repaired = tmp_path / "killed_repaired.nk"
     with h5py.File(repaired, "r") as plain:  # any HDF5 tool opens the copy
@@ -183,7 +182,6 @@ def test_repair_makes_a_killed_writers_file_plain_hdf5(tmp_path):
         np.testing.assert_array_equal(new.times, old.times)
         assert new.status == "stopped" and "killed or crashed" in new.message
         assert new.info().summary["steps"] == old.frame_table("step")[-1]
-    again = subprocess.run(
-        [sys.executable, "-m", "kapka", "repair", str(path)], capture_output=True, text=True
-    )
-    assert again.returncode == 2 and "--force" in again.stderr
+    again = kapka_cli("repair", str(path))
+    assert again.returncode == 2
+    assert_one_line_error(again, "--force")

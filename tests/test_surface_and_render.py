@@ -1,8 +1,5 @@
 """kapka surface and kapka render: closed meshes of the right volume, pictures of the fluid."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -11,6 +8,8 @@ import kapka
 pytest.importorskip("pysplashsurf", reason="the export extra (pysplashsurf) is not installed")
 pytest.importorskip("vtkmodules", reason="the export extra (vtk) is not installed")
 pytest.importorskip("imageio_ffmpeg", reason="the export extra (imageio-ffmpeg) is not installed")
+
+from helpers import assert_one_line_error, kapka_cli  # noqa: E402
 
 from kapka.export.surface import SurfaceOptions, frame_surface  # noqa: E402
 from kapka.recording import Recording  # noqa: E402
@@ -31,12 +30,6 @@ min = [0.0, 0.0, 0.0]
 max = [0.2, 0.1, 0.2]
 """
 BOX_VOLUME = 0.2 * 0.1 * 0.2
-
-
-def kapka_cli(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "kapka", *args], capture_output=True, text=True, cwd=cwd, timeout=600
-    )
 
 
 @pytest.fixture(scope="module")
@@ -197,9 +190,7 @@ def test_bad_render_and_surface_requests_are_one_line_errors(tmp_path, box_nk, c
     args = [c.format(flat=flat, box=box_nk) for c in command]
     run = kapka_cli(*args, cwd=tmp_path)
     assert run.returncode == 2
-    lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("kapka: error: ") and message in lines[0]
-    assert "Traceback" not in run.stderr
+    assert_one_line_error(run, message)
 
 
 def test_fast_2d_recording_renders_in_real_time_at_most_60_fps(tmp_path):

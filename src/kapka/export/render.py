@@ -30,7 +30,7 @@ from .frames import (
     read_particles,
 )
 from .surface import SurfaceOptions, reconstruct
-from .vtk_xml import particle_polydata
+from .vtk_xml import mesh_polydata, particle_polydata
 
 if not os.environ.get("DISPLAY"):  # no X server: straight to EGL, without VTK's X warning
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -40,8 +40,8 @@ import vtkmodules.vtkInteractionStyle  # noqa: F401  (registers VTK's default fa
 import vtkmodules.vtkRenderingFreeType  # noqa: F401  (text)
 import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL back end)
 from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
-from vtkmodules.vtkCommonCore import vtkLookupTable, vtkPoints, vtkUnsignedCharArray
-from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkImageData, vtkPolyData
+from vtkmodules.vtkCommonCore import vtkLookupTable, vtkUnsignedCharArray
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 from vtkmodules.vtkFiltersSources import vtkCubeSource, vtkOutlineSource
 from vtkmodules.vtkIOImage import vtkPNGWriter
 from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
@@ -246,20 +246,7 @@ class Renderer:
         self.polydata.ShallowCopy(particle_polydata(particles))  # speed and density included
 
     def _show_mesh(self, vertices, triangles, normals) -> None:
-        poly = vtkPolyData()
-        points = vtkPoints()
-        points.SetData(numpy_to_vtk(np.ascontiguousarray(vertices), deep=True))
-        poly.SetPoints(points)
-        cells = vtkCellArray()
-        cells.SetData(
-            numpy_to_vtk(np.arange(0, 3 * len(triangles) + 1, 3, dtype=np.int64), deep=True),
-            numpy_to_vtk(np.asarray(triangles, np.int64).ravel(), deep=True),
-        )
-        poly.SetPolys(cells)
-        vtk_normals = numpy_to_vtk(np.ascontiguousarray(normals), deep=True)
-        vtk_normals.SetName("Normals")
-        poly.GetPointData().SetNormals(vtk_normals)
-        self.polydata.ShallowCopy(poly)
+        self.polydata.ShallowCopy(mesh_polydata(vertices, triangles, normals))
 
     def to_pixels(self, points: np.ndarray) -> np.ndarray:
         """(column, row) in the picture of each 3D point (row 0 at the top)."""

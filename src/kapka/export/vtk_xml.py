@@ -28,19 +28,40 @@ from .frames import (
 )
 
 
+def _polydata(points: np.ndarray) -> vtkPolyData:
+    poly = vtkPolyData()
+    vtk_points = vtkPoints()
+    vtk_points.SetData(numpy_to_vtk(np.ascontiguousarray(points), deep=True))
+    poly.SetPoints(vtk_points)
+    return poly
+
+
+def _cells(offsets: np.ndarray, connectivity: np.ndarray) -> vtkCellArray:
+    """Cell k joins the points ``connectivity[offsets[k]:offsets[k + 1]]``."""
+    cells = vtkCellArray()
+    cells.SetData(
+        numpy_to_vtk(np.asarray(offsets, np.int64), deep=True),
+        numpy_to_vtk(np.asarray(connectivity, np.int64), deep=True),
+    )
+    return cells
+
+
+def mesh_polydata(vertices: np.ndarray, triangles: np.ndarray, normals: np.ndarray) -> vtkPolyData:
+    """A triangle mesh as VTK polygons with its vertex normals."""
+    poly = _polydata(vertices)
+    offsets = np.arange(0, 3 * len(triangles) + 1, 3)
+    poly.SetPolys(_cells(offsets, np.asarray(triangles).ravel()))
+    vtk_normals = numpy_to_vtk(np.ascontiguousarray(normals), deep=True)
+    vtk_normals.SetName("Normals")
+    poly.GetPointData().SetNormals(vtk_normals)
+    return poly
+
+
 def particle_polydata(particles: Particles) -> vtkPolyData:
     """The particles as VTK points with one vertex cell each and their point data."""
     n = len(particles.ids)
-    poly = vtkPolyData()
-    points = vtkPoints()
-    points.SetData(numpy_to_vtk(particles.position, deep=True))
-    poly.SetPoints(points)
-    cells = vtkCellArray()
-    cells.SetData(
-        numpy_to_vtk(np.arange(n + 1, dtype=np.int64), deep=True),
-        numpy_to_vtk(np.arange(n, dtype=np.int64), deep=True),
-    )
-    poly.SetVerts(cells)
+    poly = _polydata(particles.position)
+    poly.SetVerts(_cells(np.arange(n + 1), np.arange(n)))
     data = poly.GetPointData()
     for name, values in (
         ("velocity", particles.velocity),

@@ -63,7 +63,7 @@ def test_scene_file_and_set_reach_the_recording(tmp_path):
 
 def test_scenes_lists_builtins_and_scene_prints_loadable_toml():
     listing = kapka_cli("scenes").stdout.splitlines()
-    assert [line.split()[0] for line in listing] == list(kapka.scene.BUILTIN_SCENES)
+    assert [line.split()[0] for line in listing] == kapka.scene.builtin_scenes()
     text = kapka_cli("scene", "dam_break_2d").stdout
     assert tomllib.loads(text)["dimension"] == 2
 

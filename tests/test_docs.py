@@ -3,7 +3,7 @@
 from pathlib import Path
 
 from kapka.cli import COMMANDS
-from kapka.scene import BUILTIN_SCENES, schema
+from kapka.scene import builtin_scenes, schema
 
 ROOT = Path(__file__).parent.parent
 
@@ -14,7 +14,7 @@ def test_manual_lists_every_scene_field_and_builtin_scene():
         assert f"`{field.key}`" in manual or f"`{field.key.rsplit('.', 1)[0]}.min`" in manual, (
             field.key
         )
-    for name in BUILTIN_SCENES:
+    for name in builtin_scenes():
         assert f"`{name}`" in manual
 
 

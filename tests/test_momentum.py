@@ -1,13 +1,16 @@
-"""Pressure (and viscous, cohesive) forces between fluid particles conserve linear momentum."""
+"""Pressure (and viscous, cohesive) forces between fluid particles conserve linear momentum,
+for every registered solver."""
 
 import numpy as np
 import pytest
 
 import kapka
-from kapka.sph import wcsph
+from kapka.sph.forces import accelerations
+from kapka.sph.solvers import SOLVERS
+from kapka.sph.solvers.wcsph import density_and_pressure
 
 
-def compressed_blob(dimension):
+def compressed_blob(dimension, solver="wcsph"):
     """A compressed, jittered block of fluid floating in a closed box without gravity."""
     lo, hi = [0.3] * dimension, [0.5] * dimension
     return kapka.load_scene(
@@ -21,6 +24,7 @@ def compressed_blob(dimension):
             "fluid.spacing": 0.0195,  # denser than the 0.02 lattice: positive pressure inside
             "fluid.surface_tension": 0.1,
             "simulation.duration": 0.02,
+            "simulation.solver": solver,
         },
     )
 
@@ -31,28 +35,14 @@ def test_pair_forces_sum_to_zero(dimension):
     rng = np.random.default_rng(0)
     sim.x += rng.normal(0, 0.002, sim.x.shape).astype(np.float32) * (np.arange(3) < dimension)
     sim.v += rng.normal(0, 0.1, sim.v.shape).astype(np.float32) * (np.arange(3) < dimension)
-    nbr, count, bnbr, bcount = sim._sort_and_find_neighbours()
-    assert bcount.sum() == 0  # far from every wall
+    sim.find_neighbours()
+    assert sim.boundary.count.sum() == 0  # far from every wall
     mat = sim.material
-    wcsph.density_and_pressure(
-        sim.x, nbr, count, sim.boundary_x, sim.boundary_volume, bnbr, bcount, mat, sim.rho, sim.p
-    )
+    no_wall = np.zeros(sim.particle_count)
+    density_and_pressure(sim.x, sim.nbr, sim.count, no_wall, mat, sim.rho, sim.p)
     assert (sim.p > 0).mean() > 0.5
-    wcsph.accelerations(
-        sim.x,
-        sim.v,
-        sim.rho,
-        sim.p,
-        nbr,
-        count,
-        sim.boundary_x,
-        sim.boundary_volume,
-        bnbr,
-        bcount,
-        mat,
-        True,
-        sim.a,
-    )
+    wall = np.zeros((sim.particle_count, 3))
+    accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, sim.a)
     total = np.abs(sim.a.astype(np.float64).sum(axis=0))
     scale = np.abs(sim.a.astype(np.float64)).sum(axis=0).max()
     assert scale > 0
@@ -61,11 +51,13 @@ def test_pair_forces_sum_to_zero(dimension):
     assert total.max() / scale < 1e-4
 
 
-def test_momentum_constant_over_a_run():
-    sim = kapka.Simulation(compressed_blob(3))
+@pytest.mark.parametrize("solver", list(SOLVERS))
+def test_momentum_constant_over_a_run(solver):
+    sim = kapka.Simulation(compressed_blob(3, solver))
     before = sim.v.astype(np.float64).sum(axis=0) * sim.material.mass
     sim.run()
     after = sim.v.astype(np.float64).sum(axis=0) * sim.material.mass
-    assert sim.steps > 10
+    assert sim.steps > 3 and sim.stats.particles_lost == 0
+    assert np.abs(sim.p).max() > 0  # the pressure solver did push
     typical = sim.material.mass * sim.particle_count * 0.3
     assert np.abs(after - before).max() / typical < 1e-4

@@ -3,10 +3,10 @@
 import pytest
 
 import kapka
-from kapka.scene import BUILTIN_SCENES, SceneError, load_scene, scene_from_dict, schema
+from kapka.scene import SceneError, builtin_scenes, load_scene, scene_from_dict, schema
 
 
-@pytest.mark.parametrize("name", BUILTIN_SCENES)
+@pytest.mark.parametrize("name", builtin_scenes())
 def test_builtin_scenes_load_and_round_trip_through_toml(name):
     import tomllib
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import kapka
+from kapka.sph.solvers.wcsph import pressure_from_density
 from kapka.sph.time_step import stable_time_step
 
 
@@ -48,7 +49,7 @@ def test_simulation_steps_follow_the_cfl_condition(tiny_cube):
     sim = kapka.Simulation(tiny_cube)
     steps = []
     sim.run(on_step=lambda s: steps.append(s.last_dt))
-    bound = tiny_cube.simulation.cfl * sim.diameter / sim.sound_speed
+    bound = tiny_cube.simulation.cfl * sim.diameter / sim.solver.sound_speed
     assert max(steps) <= bound * (1 + 1e-9)
     assert sim.time == pytest.approx(tiny_cube.simulation.duration)
 
@@ -66,8 +67,9 @@ def test_equation_of_state_is_clamped_at_zero(eos):
     rho = np.array([900.0, 1000.0, 1010.0])
     gamma = 7.0 if eos == "tait" else 1.0
     expected = [0.0, 0.0, 1000.0 * (1.01**gamma - 1.0)]
-    np.testing.assert_allclose(sim.pressure(rho), expected, rtol=1e-12)
-    assert sim.sound_speed == pytest.approx(math.sqrt(1000.0 * gamma / 1000.0))
+    pressure = [pressure_from_density(value, sim.material) for value in rho]
+    np.testing.assert_allclose(pressure, expected, rtol=1e-12)
+    assert sim.solver.sound_speed == pytest.approx(math.sqrt(1000.0 * gamma / 1000.0))
 
 
 def test_gravity_switch_and_ramp():
@@ -77,9 +79,9 @@ def test_gravity_switch_and_ramp():
     still.run()
     assert np.abs(still.v).max() < 1e-4  # at rest (with gravity it would fall at 0.49 m/s)
     ramped = kapka.Simulation(kapka.load_scene("hydrostatic"))
-    assert ramped.gravity_at(0.0) == 0.0
-    assert ramped.gravity_at(0.5) == pytest.approx(9.81 / 2)
-    assert ramped.gravity_at(2.0) == 9.81
+    assert ramped.gravity_at(0.0) == (0.0, 0.0, 0.0)
+    assert ramped.gravity_at(0.5) == pytest.approx((0.0, -9.81 / 2, 0.0))
+    assert ramped.gravity_at(2.0) == (0.0, -9.81, 0.0)
 
 
 def test_two_dimensional_runs_stay_in_the_plane():

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import kapka
+from kapka.sph.solvers import SOLVERS
 from kapka.validate import caliper_ratio, reference_table
 
 
@@ -30,7 +31,7 @@ def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
         x, y = frame.position[:, 0], frame.position[:, 1]
         inside.append(bool((x > 0).all() and (x < width).all() and (y > 0).all()))
         if frame.time >= average_from - 1e-9:
-            sums["p"] = sums["p"] + s.pressure(frame.density)
+            sums["p"] = sums["p"] + frame.pressure.astype(np.float64)
             sums["y"] = sums["y"] + y
             sums["n"] += 1
 
@@ -50,7 +51,7 @@ def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
+@pytest.mark.parametrize("solver", list(SOLVERS))
 def test_dam_break_front_follows_martin_moyce_1952(solver):
     """Surge front Z = z/a against T = t sqrt(2 g / a), n^2 = 2, within 10% for T in [0.5, 2.5].
 
@@ -91,14 +92,19 @@ def test_droplet_without_gravity_pulls_itself_round():
     assert max(last) < 1.15, f"caliper ratio {max(last):.3f}"
 
 
+INCOMPRESSIBLE = [name for name, s in SOLVERS.items() if s.Settings is not None]
+
+
 @pytest.mark.slow
+@pytest.mark.parametrize("solver", INCOMPRESSIBLE)
 @pytest.mark.parametrize("scene_name", ["hydrostatic", "cube"])
-def test_dfsph_keeps_the_density_error_below_its_tolerance(scene_name):
-    """DFSPH, 2D column at rest and the 3D cube's impact: the average density error that
-    each frame reports stays below the tolerance (0.01%) plus 0.05%."""
-    overrides = {"simulation.solver": "dfsph", "simulation.duration": 1.0}
+def test_incompressible_solvers_keep_the_density_error_below_their_tolerance(scene_name, solver):
+    """DFSPH and IISPH, 2D column at rest and the 3D cube's impact: the average density error
+    that each frame reports stays below the solver's tolerance plus 0.05%."""
+    overrides = {"simulation.solver": solver, "simulation.duration": 1.0}
     scene = kapka.load_scene(scene_name, overrides)
     errors = []
     stats = kapka.simulate(scene, on_frame=lambda f, s: errors.append(f.density_error))
     assert stats.status == "completed" and stats.particles_lost == 0
-    assert max(errors) < scene.dfsph.max_error + 0.0005, f"{100 * max(errors):.4f}%"
+    tolerance = SOLVERS[solver].tolerance(scene.solver_settings(solver))
+    assert max(errors) < tolerance + 0.0005, f"{100 * max(errors):.4f}%"

@@ -30,15 +30,15 @@ def radius_for(particles: int) -> float:
     return 0.5 * (COLUMN_VOLUME / particles) ** (1 / 3)
 
 
-def measure_kapka(particles: int, steps: int) -> dict:
-    """Median WCSPH step time and its phases for the dam break (run in this process)."""
+def measure_kapka(particles: int, steps: int, solver: str = "wcsph") -> dict:
+    """Median step time of ``solver`` and its phases for the dam break (in this process)."""
     import resource
 
     from .scene import load_scene
     from .simulation import PHASES, Simulation
 
-    scene = load_scene("dam_break", {"fluid.particle_radius": radius_for(particles)})
-    sim = Simulation(scene)
+    overrides = {"fluid.particle_radius": radius_for(particles), "simulation.solver": solver}
+    sim = Simulation(load_scene("dam_break", overrides))
     sim.compute_initial_density()
     for _ in range(WARMUP_STEPS):
         sim.step()
@@ -61,8 +61,9 @@ def measure_kapka(particles: int, steps: int) -> dict:
     }
 
 
-def measure_kapka_dfsph(particles: int, duration: float, max_error: float) -> dict:
-    """Wall time per simulated second of the DFSPH dam break over its first ``duration``."""
+def measure_kapka_seconds(particles: int, duration: float, max_error: float, solver: str) -> dict:
+    """Wall time per simulated second of an incompressible solver's dam break over its first
+    ``duration``, at average density error ``max_error``."""
     import numpy as np
 
     from .scene import load_scene
@@ -70,8 +71,8 @@ def measure_kapka_dfsph(particles: int, duration: float, max_error: float) -> di
 
     overrides = {
         "fluid.particle_radius": radius_for(particles),
-        "simulation.solver": "dfsph",
-        "dfsph.max_error": max_error,
+        "simulation.solver": solver,
+        f"{solver}.max_error": max_error,
         "simulation.duration": duration,
     }
     Simulation(
@@ -83,7 +84,7 @@ def measure_kapka_dfsph(particles: int, duration: float, max_error: float) -> di
     iterations, errors = [], []
 
     def on_step(s):
-        iterations.append(s.iterations[0])
+        iterations.append(s.solver.diagnostics.get("iterations", 0.0))
         errors.append(s.density_error)
 
     t0 = time.perf_counter()
@@ -261,7 +262,7 @@ def _child(kind: str, *args) -> dict:
 def _child_main(kind: str, *args) -> None:
     measure = {
         "kapka": measure_kapka,
-        "kapka_dfsph": measure_kapka_dfsph,
+        "kapka_seconds": measure_kapka_seconds,
         "splishsplash": lambda *a: measure_splishsplash(*a, Path.cwd()),
         "splishsplash_dfsph": lambda *a: measure_splishsplash_dfsph(*a, Path.cwd()),
     }
@@ -298,16 +299,19 @@ def run_benchmark(
     sizes: list[int],
     steps: int,
     compile_timing: bool = True,
-    dfsph_seconds: float = 0.25,
-    dfsph_error: float = 5e-4,
+    seconds: float = 0.25,
+    max_error: float = 5e-4,
 ) -> list[dict]:
     """Measure and print; returns the rows."""
     import numba
 
+    from .sph.solvers import SOLVERS
+
+    incompressible = [name for name, s in SOLVERS.items() if s.tolerance(s.Settings()) is not None]
     print(
-        f"kapka engine benchmark: 3D dam break; WCSPH: {steps} timed steps after "
-        f"{WARMUP_STEPS} warm-up steps, median per step; DFSPH: the first {dfsph_seconds} s "
-        f"simulated at {100 * dfsph_error:g}% average density error; Numba "
+        f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
+        f"{WARMUP_STEPS} warm-up steps, median per step; {', '.join(incompressible)}: the "
+        f"first {seconds} s simulated at {100 * max_error:g}% average density error; Numba "
         f"{numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads"
     )
     if compile_timing:
@@ -320,21 +324,24 @@ def run_benchmark(
     if not baseline:
         print("(pysplishsplash is not installed: no side-by-side baseline in this run)")
     for n in sizes:
-        k = _child("kapka", n, steps)
-        row = {"target": n, "kapka": k}
-        ph = k["phases_ms"]
-        print(f"\n~{n:,} particles: kapka {k['particles']:,} fluid + {k['boundary']:,} wall")
-        print(
-            f"  WCSPH kapka         {k['step_ms']:8.2f} ms/step  "
-            f"{k['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s  "
-            f"peak memory {k['peak_memory_mb']:.0f} MB"
-        )
-        print(
-            f"    neighbour search {ph['neighbours']:.2f} ms, density {ph['density']:.2f} ms, "
-            f"forces {ph['forces']:.2f} ms, integrate {ph['integrate']:.2f} ms"
-        )
+        row = {"target": n}
+        for solver in SOLVERS:
+            k = _child("kapka", n, steps, solver)
+            row[solver] = k
+            ph = k["phases_ms"]
+            if solver == "wcsph":
+                print(
+                    f"\n~{n:,} particles: kapka {k['particles']:,} fluid + {k['boundary']:,} wall"
+                )
+            print(
+                f"  {solver.upper():<6}kapka       {k['step_ms']:8.2f} ms/step  "
+                f"{k['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s  "
+                f"peak memory {k['peak_memory_mb']:.0f} MB"
+            )
+            print("    " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in ph.items() if ms > 0))
         s = _side_by_side("splishsplash", n, steps) if baseline else None
         if s is not None:
+            k = row["wcsph"]
             row["splishsplash"] = s
             print(
                 f"  WCSPH SPlisHSPlasH  {s['step_ms']:8.2f} ms/step  "
@@ -345,28 +352,27 @@ def run_benchmark(
                 f"  WCSPH kapka / SPlisHSPlasH: "
                 f"{k['particle_steps_per_s'] / s['particle_steps_per_s']:.2f}x"
             )
-        if dfsph_seconds > 0:
-            d = _child("kapka_dfsph", n, dfsph_seconds, dfsph_error)
-            row["kapka_dfsph"] = d
+        if seconds <= 0:
+            rows.append(row)
+            continue
+        for solver in incompressible:
+            d = _child("kapka_seconds", n, seconds, max_error, solver)
+            row[f"{solver}_seconds"] = d
             print(
-                f"  DFSPH kapka         {d['wall_per_sim_s']:8.1f} s per simulated second  "
-                f"({d['steps']} steps, {d['iterations']:.1f} iterations/step, average "
+                f"  {solver.upper():<6}kapka       {d['wall_per_sim_s']:8.1f} s per simulated "
+                f"second  ({d['steps']} steps, {d['iterations']:.1f} iterations/step, average "
                 f"density error {100 * d['density_error']:.4f}%)"
             )
-            sd = (
-                _side_by_side("splishsplash_dfsph", n, dfsph_seconds, dfsph_error)
-                if baseline
-                else None
+        sd = _side_by_side("splishsplash_dfsph", n, seconds, max_error) if baseline else None
+        if sd is not None:
+            row["splishsplash_dfsph"] = sd
+            print(
+                f"  DFSPH SPlisHSPlasH  {sd['wall_per_sim_s']:8.1f} s per simulated second"
+                f"  ({sd['steps']} steps)"
             )
-            if sd is not None:
-                row["splishsplash_dfsph"] = sd
-                print(
-                    f"  DFSPH SPlisHSPlasH  {sd['wall_per_sim_s']:8.1f} s per simulated second"
-                    f"  ({sd['steps']} steps)"
-                )
-                print(
-                    f"  DFSPH SPlisHSPlasH / kapka wall time: "
-                    f"{sd['wall_per_sim_s'] / d['wall_per_sim_s']:.2f}x"
-                )
+            print(
+                f"  DFSPH SPlisHSPlasH / kapka wall time: "
+                f"{sd['wall_per_sim_s'] / row['dfsph_seconds']['wall_per_sim_s']:.2f}x"
+            )
         rows.append(row)
     return rows

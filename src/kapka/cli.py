@@ -131,10 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--steps", type=int, default=100, help="timed steps per size")
     bench.add_argument(
-        "--dfsph-seconds",
+        "--seconds",
         type=float,
         default=0.25,
-        help="simulated seconds of the DFSPH comparison (0 skips it)",
+        help="simulated seconds of the DFSPH and IISPH cost runs (0 skips them)",
     )
     bench.add_argument(
         "--no-compile-timing", action="store_true", help="skip the cold and warm start measurements"
@@ -396,12 +396,10 @@ class _Progress:
 
 
 def _solver_text(sim) -> str:
-    """What the solver achieved in the last step: iterations (DFSPH) and density error."""
+    """What the solver achieved in the last step: its iterations, if any, and density error."""
     error = f"err {100 * sim.density_error:.3f}%"
-    if sim.dfsph is None:
-        return error
-    density, divergence = sim.iterations
-    return f"it {density}+{divergence} {error}"
+    iterations = "+".join(f"{v:.0f}" for v in sim.solver.diagnostics.values())
+    return f"it {iterations} {error}" if iterations else error
 
 
 class _JsonProgress:
@@ -440,8 +438,7 @@ class _JsonProgress:
                     "steps_per_s": sim.steps / elapsed if elapsed > 0 else 0.0,
                     "particles": sim.particle_count,
                     "eta_s": eta,
-                    "iterations": sim.iterations[0],
-                    "divergence_iterations": sim.iterations[1],
+                    **sim.solver.diagnostics,
                     "density_error": sim.density_error,
                 }
             ),
@@ -574,9 +571,9 @@ def cmd_probes(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from .scene import BUILTIN_SCENES, builtin_scene_text
+    from .scene import builtin_scene_text, builtin_scenes
 
-    for name in BUILTIN_SCENES:
+    for name in builtin_scenes():
         description = tomllib.loads(builtin_scene_text(name)).get("description", "")
         print(f"{name:<14} {description}")
     return 0
@@ -650,7 +647,7 @@ def cmd_bench(args) -> int:
         args.particles,
         args.steps,
         compile_timing=not args.no_compile_timing,
-        dfsph_seconds=args.dfsph_seconds,
+        seconds=args.seconds,
     )
     return 0
 

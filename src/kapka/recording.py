@@ -24,21 +24,13 @@ from . import __version__
 from .files import atomic_output
 from .scene import Scene, SceneError, scene_from_dict
 from .simulation import Frame, RunStats
+from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS
+from .sph.solvers import SOLVERS
 
 FORMAT_NAME = "kapka recording"
-FORMAT_VERSION = 1
-FRAME_FIELDS = (
-    "time",
-    "step",
-    "wall_time",
-    "offset",
-    "count",
-    "particles_lost",
-    "iterations",
-    "divergence_iterations",
-    "density_error",
-)
-FLOAT_FIELDS = ("time", "wall_time", "iterations", "divergence_iterations", "density_error")
+FORMAT_VERSION = 2  # 2: fields declared by the solver (pressure; iterations only where run)
+# the frame table's columns that place a frame; the others are its figures (Frame.values)
+FRAME_PLACEMENT = ("time", "step", "wall_time", "offset", "count", "particles_lost")
 SUMMARY_FIELDS = (
     "steps",
     "wall_time",
@@ -91,20 +83,23 @@ class RecordingWriter:
         f.create_dataset("message", data=np.array([b""], dtype=f"S{MESSAGE_LENGTH}"))
         f.create_dataset("summary", data=np.zeros(len(SUMMARY_FIELDS)))
         f["summary"].attrs["fields"] = ",".join(SUMMARY_FIELDS)
-        frames = f.create_group("frames")
-        for name in FRAME_FIELDS:
-            dtype = np.float64 if name in FLOAT_FIELDS else np.int64
-            frames.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
-        particles = f.create_group("particles")
-        rows = chunk_rows
-        particles.create_dataset("id", shape=(0,), maxshape=(None,), dtype=np.int32, chunks=(rows,))
-        for name in ("position", "velocity"):
-            particles.create_dataset(
-                name, shape=(0, d), maxshape=(None, d), dtype=np.float32, chunks=(rows, d)
-            )
-        particles.create_dataset(
-            "density", shape=(0,), maxshape=(None,), dtype=np.float32, chunks=(rows,)
-        )
+        solver = SOLVERS[scene.simulation.solver]
+        self.frame_fields = FRAME_FIELDS + solver.frame_fields
+        self.particle_fields = PARTICLE_FIELDS + solver.particle_fields
+        for group, fields, rows in (
+            (f.create_group("frames"), self.frame_fields, 1024),
+            (f.create_group("particles"), self.particle_fields, chunk_rows),
+        ):
+            for field in fields:
+                shape = field.shape(d)
+                ds = group.create_dataset(
+                    field.name,
+                    shape=(0, *shape),
+                    maxshape=(None, *shape),
+                    dtype=field.dtype,
+                    chunks=(rows, *shape),
+                )
+                ds.attrs.update({"unit": field.unit, "description": field.doc})
         names = scene.probe_names()
         if names:  # SWMR allows no new datasets later: the probe table exists from the start
             probes = f.create_dataset(
@@ -129,15 +124,10 @@ class RecordingWriter:
         n = frame.position.shape[0]
         start, stop = self._rows, self._rows + n
         particles = f["particles"]
-        for name, values in (
-            ("id", frame.ids),
-            ("position", frame.position),
-            ("velocity", frame.velocity),
-            ("density", frame.density),
-        ):
-            ds = particles[name]
+        for field in self.particle_fields:
+            ds = particles[field.name]
             ds.resize(stop, axis=0)
-            ds[start:stop] = values
+            ds[start:stop] = frame.particles[field.name]
             ds.flush()
         self._rows = stop
         k = self.frames_written
@@ -153,14 +143,12 @@ class RecordingWriter:
             "offset": start,
             "count": n,
             "particles_lost": particles_lost,
-            "iterations": frame.iterations,
-            "divergence_iterations": frame.divergence_iterations,
-            "density_error": frame.density_error,
+            **frame.values,
         }
-        for name in FRAME_FIELDS:
-            ds = f["frames"][name]
+        for field in self.frame_fields:
+            ds = f["frames"][field.name]
             ds.resize(k + 1, axis=0)
-            ds[k] = entry[name]
+            ds[k] = entry[field.name]
             ds.flush()
         self.frames_written = k + 1
 
@@ -215,10 +203,11 @@ class Recording:
         self.created = str(attrs["created"])
         self.scene_toml = str(attrs["scene_toml"])
         self.particle_radius = float(attrs["particle_radius"])
-        self._frames = {name: file["frames"][name] for name in FRAME_FIELDS}
-        self._particles = {
-            name: file["particles"][name] for name in ("id", "position", "velocity", "density")
-        }
+        self._frames = dict(file["frames"].items())
+        group = file["particles"]
+        declared = [f.name for f in PARTICLE_FIELDS if f.name in group]
+        names = declared + sorted(set(group) - set(declared))  # then a solver's own
+        self._particles = {name: group[name] for name in names}
 
     @classmethod
     def open(cls, path: str | os.PathLike) -> Recording:
@@ -269,9 +258,23 @@ class Recording:
     def times(self) -> np.ndarray:
         return self._frames["time"][: self.frame_count]
 
+    @property
+    def frame_columns(self) -> list[str]:
+        """Names of the per-frame columns (see docs/recording-format.md)."""
+        return list(self._frames)
+
+    @property
+    def particle_fields(self) -> list[str]:
+        """Names of the per-particle fields."""
+        return list(self._particles)
+
     def frame_table(self, name: str) -> np.ndarray:
         """One per-frame column: time, step, wall_time, offset, count, particles_lost,
-        iterations, divergence_iterations or density_error (see docs/recording-format.md)."""
+        density_error and the solver's (DFSPH: iterations, divergence_iterations)."""
+        if name not in self._frames:
+            raise RecordingError(
+                f"{self.path}: no frame column {name!r} (it has {', '.join(self._frames)})"
+            )
         return self._frames[name][: self.frame_count]
 
     def frame(self, index: int) -> Frame:
@@ -282,15 +285,16 @@ class Recording:
         index %= n
         start = int(self._frames["offset"][index])
         stop = start + int(self._frames["count"][index])
-        p = self._particles
         return Frame(
             index=index,
             time=float(self._frames["time"][index]),
             step=int(self._frames["step"][index]),
-            ids=p["id"][start:stop],
-            position=p["position"][start:stop],
-            velocity=p["velocity"][start:stop],
-            density=p["density"][start:stop],
+            particles={name: ds[start:stop] for name, ds in self._particles.items()},
+            values={
+                name: float(ds[index])
+                for name, ds in self._frames.items()
+                if name not in FRAME_PLACEMENT
+            },
         )
 
     @property
@@ -382,10 +386,9 @@ def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = F
         file = rec._file
         with atomic_output(target) as temp, h5py.File(temp, "w", libver="latest") as out:
             out.attrs.update(dict(file.attrs))
-            for name in FRAME_FIELDS:
-                _copy_rows(file["frames"][name], out, f"frames/{name}", n)
-            for name in ("id", "position", "velocity", "density"):
-                _copy_rows(file["particles"][name], out, f"particles/{name}", rows)
+            for group, count in (("frames", n), ("particles", rows)):
+                for name, ds in file[group].items():
+                    _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
             if "probes" in file:
                 _copy_rows(file["probes"], out, "probes", n).attrs.update(
                     dict(file["probes"].attrs)

@@ -14,17 +14,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .scene import Scene
-from .sph import boundary, probes, wcsph
-from .sph.dfsph import DFSPH
+from .sph import probes
+from .sph.boundary import BOUNDARIES
+from .sph.boundary.sampling import inside_box
+from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
 from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
-from .sph.kernels import cubic_w, kernel_constant
-from .sph.time_step import max_norms, stable_time_step, symplectic_euler
+from .sph.kernels import kernel_constant, kernel_w
+from .sph.material import Material
+from .sph.solvers import SOLVERS
+from .sph.time_step import max_norms, stable_time_step
 
 PHASES = ("neighbours", "density", "forces", "pressure solve", "integrate")
-DFSPH_UNSTABLE = (  # the likely cause of a DFSPH run going unstable
-    "the time step is too large for the solver (lower simulation.cfl) or "
-    "dfsph.max_iterations too small"
-)
 
 
 class SimulationBlowup(RuntimeError):
@@ -33,21 +33,29 @@ class SimulationBlowup(RuntimeError):
 
 @dataclass
 class Frame:
-    """One output frame; particle arrays are in particle-id order, with d components."""
+    """One output frame: every per-particle field (``particles``, in particle-id order, vectors
+    with d components) and the per-frame figures (``values``: the average density error and
+    the solver's diagnostics over the steps since the previous frame). Each is also an
+    attribute: ``frame.position``, ``frame.density_error``; ``frame.ids`` is the ``id`` field.
+    """
 
     index: int
     time: float
     step: int
-    ids: np.ndarray
-    position: np.ndarray
-    velocity: np.ndarray
-    density: np.ndarray
-    pressure: np.ndarray | None = None
-    # solver figures averaged over the steps since the previous frame
-    iterations: float = 0.0  # DFSPH density solver iterations per step
-    divergence_iterations: float = 0.0  # DFSPH divergence solver iterations per step
-    density_error: float = 0.0  # average density error (rho - rho0)/rho0 per step
+    particles: dict[str, np.ndarray]
+    values: dict[str, float] = field(default_factory=dict)
     probes: np.ndarray | None = None  # one value per scene probe (Pa or m)
+
+    def __getattr__(self, name: str):
+        fields = self.__dict__
+        for table in ("particles", "values"):
+            if name in fields.get(table, ()):
+                return fields[table][name]
+        raise AttributeError(f"frame has no field {name!r}")
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.particles["id"]
 
 
 @dataclass
@@ -106,11 +114,12 @@ def particle_volume(dimension: int, diameter: float, h: float) -> float:
     grids = np.meshgrid(*([offsets] * dimension), indexing="ij")
     r = np.sqrt(sum(g**2 for g in grids)).ravel()
     sigma = kernel_constant(dimension, h)
-    return 1.0 / sum(cubic_w(float(ri), 1.0 / h, sigma) for ri in r)
+    return 1.0 / sum(kernel_w(float(ri), 1.0 / h, sigma) for ri in r)
 
 
 class Simulation:
-    """A running simulation of one scene (the WCSPH solver of the seed)."""
+    """A running simulation of one scene: the particles, the loop and the checks; the
+    scene's solver (``simulation.solver``) does each step's physics."""
 
     def __init__(self, scene: Scene):
         self.scene = scene
@@ -121,44 +130,43 @@ class Simulation:
         diameter = 2.0 * f.particle_radius
         self.diameter = diameter
         volume = particle_volume(d, diameter, self.h)
-        exponent = f.tait_exponent if f.eos == "tait" else 1.0
-        self.sound_speed = math.sqrt(f.stiffness * exponent / f.rest_density)
-        self.material = wcsph.Material(
+        self.lattice_neighbours = lattice_neighbours(d, diameter, self.h)
+        self.gravity_vector = scene.gravity_vector
+        self.material = Material(
             mass=f.rest_density * volume,
             rest_density=f.rest_density,
             stiffness=f.stiffness,
-            exponent=exponent,
+            exponent=f.tait_exponent if f.eos == "tait" else 1.0,
             viscosity=f.viscosity,
             wall_viscosity=scene.walls.viscosity,
             surface_tension=f.surface_tension,
-            gravity=scene.gravity,
+            gravity_x=self.gravity_vector[0],
+            gravity_y=self.gravity_vector[1],
+            gravity_z=self.gravity_vector[2],
             h=self.h,
             sigma=kernel_constant(d, self.h),
             dimension=d,
         )
         self._init_fluid()
-        self._init_boundary()
-        self.dfsph = None
-        if scene.simulation.solver == "dfsph":
-            d = scene.dfsph
-            self.dfsph = DFSPH(
-                volume,
-                self.h,
-                self.material.sigma,
-                d.max_error,
-                d.max_divergence_error,
-                d.max_iterations,
-                lattice_neighbours(self.dimension, diameter, self.h),
-            )
-        self.speed_limit = self._speed_limit()
-        self.iterations = (0, 0)  # density and divergence solver iterations of the last step
-        self._dfsph_dt_limit: float | None = None  # step cap while recovering from a rejection
-        self.density_error = 0.0  # average density error the last step achieved
-        self._since_frame = [0, 0.0, 0.0, 0.0]  # steps and solver sums since the last frame
+        c = scene.container
+        reach = scene.walls.layers * diameter + self.h
+        lower = np.asarray(c.min, float) - reach
+        upper = np.asarray(c.max, float) + reach
+        self.geometry = GridGeometry.covering(lower, upper, self.h / CELLS_PER_SUPPORT, d)
+        self.fluid_search = NeighbourSearch(self.geometry, self.h)
+        self.boundary = BOUNDARIES[scene.walls.method](
+            scene, self.geometry, self.material, diameter
+        )
+        solver = SOLVERS[scene.simulation.solver]
+        self.solver = solver(self, scene.solver_settings(solver.name))
+        self.speed_limit, self._speed_limit_meaning = self.solver.speed_limit()
+        self.nbr = np.empty((0, 1), np.int32)  # fluid neighbours of this step
+        self.count = np.zeros(0, np.int32)
+        self._since_frame = self._empty_tally()  # steps and solver sums since the last frame
         self.time = 0.0
         self.steps = 0
         self.stats = RunStats(
-            particles=self.particle_count, boundary_particles=self.boundary_x.shape[0]
+            particles=self.particle_count, boundary_particles=self.boundary.x.shape[0]
         )
         self.last_dt = 0.0
 
@@ -179,7 +187,7 @@ class Simulation:
         v = np.concatenate(velocities)
         keep = np.ones(x.shape[0], bool)
         for obstacle in scene.obstacles:
-            keep &= ~boundary.inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
+            keep &= ~inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
         self.x = np.ascontiguousarray(x[keep])
         self.v = np.ascontiguousarray(v[keep])
         self.ids = np.arange(self.x.shape[0], dtype=np.int32)
@@ -188,38 +196,25 @@ class Simulation:
         self.rho = np.zeros(n, np.float32)
         self.p = np.zeros(n, np.float32)
 
-    def _init_boundary(self) -> None:
-        scene, d = self.scene, self.dimension
-        layers = scene.walls.layers
-        c = scene.container
-        parts = [boundary.container_walls(c.min, c.max, self.diameter, layers)]
-        for obstacle in scene.obstacles:
-            parts.append(boundary.solid_box(obstacle.min, obstacle.max, self.diameter, layers))
-        xb = np.concatenate(parts)
-        reach = layers * self.diameter + self.h
-        lower = np.asarray(c.min, float) - reach
-        upper = np.asarray(c.max, float) + reach
-        self.geometry = GridGeometry.covering(lower, upper, self.h / CELLS_PER_SUPPORT, d)
-        self.fluid_search = NeighbourSearch(self.geometry, self.h)
-        self.wall_search = NeighbourSearch(self.geometry, self.h)
-        inside, order, start = self.fluid_search.sort(xb)
-        self.boundary_x = np.ascontiguousarray(xb[inside][order])
-        self._boundary_start = start
-        nbr, count = self.wall_search.neighbours(self.boundary_x, self.boundary_x, start)
-        gamma = boundary.wall_scale(
-            d, self.diameter, self.h, layers, self.material.mass / self.material.rest_density
-        )
-        self.boundary_volume = gamma * boundary.boundary_volumes(
-            self.boundary_x, nbr, count, 1.0 / self.h, self.material.sigma
-        )
-
     # ------------------------------------------------------------------ stepping
 
     @property
     def particle_count(self) -> int:
         return int(self.x.shape[0])
 
-    def _sort_and_find_neighbours(self):
+    @property
+    def boundary_x(self) -> np.ndarray:
+        """Positions of the boundary particles (n_b, 3)."""
+        return self.boundary.x
+
+    @property
+    def density_error(self) -> float:
+        """Average density error the last step achieved."""
+        return self.solver.density_error
+
+    def find_neighbours(self) -> None:
+        """Sort the particles by grid cell (removing any that left the domain; the solver's
+        carried arrays follow) and find the fluid and wall neighbours of every particle."""
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             lost = int((~inside).sum())
@@ -232,46 +227,43 @@ class Simulation:
         gather_rows(self.x, order, x_sorted)
         gather_rows(self.v, order, v_sorted)
         self.x, self.v, self.ids = x_sorted, v_sorted, self.ids[order]
-        if self.dfsph is not None:
-            for name in self.dfsph.carried():
-                values = getattr(self.dfsph, name)
-                if values.shape[0] == inside.shape[0]:
-                    setattr(self.dfsph, name, values[inside][order])
-        nbr, count = self.fluid_search.neighbours(self.x, self.x, start)
-        bnbr, bcount = self.wall_search.neighbours(self.x, self.boundary_x, self._boundary_start)
-        return nbr, count, bnbr, bcount
+        for name in self.solver.carried:
+            values = getattr(self.solver, name)
+            if values.shape[0] == inside.shape[0]:
+                setattr(self.solver, name, values[inside][order])
+        self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
+        self.boundary.find_neighbours(self.x)
 
     def step(self, max_dt: float | None = None) -> float:
         """Advance by one adaptive time step (at most ``max_dt``); returns the step taken."""
-        timer = time.perf_counter
-        t0 = timer()
-        nbr, count, bnbr, bcount = self._sort_and_find_neighbours()
-        self._phase("neighbours", t0)
-        mat = self.material._replace(gravity=self.gravity_at(self.time))
-        xb, vb = self.boundary_x, self.boundary_volume
-        if self.dfsph is None:
-            dt = self._step_wcsph(mat, nbr, count, xb, vb, bnbr, bcount, max_dt)
-        else:
-            dt = self._step_dfsph(mat, nbr, count, xb, vb, bnbr, bcount, max_dt)
+        t0 = time.perf_counter()
+        self.find_neighbours()
+        self.phase("neighbours", t0)
+        mat = self.material.with_gravity(self.gravity_at(self.time))
+        dt = self.solver.step(mat, max_dt)
         self.time += dt
         self.steps += 1
         self.last_dt = dt
         tally = self._since_frame
-        tally[0] += 1
-        tally[1] += self.iterations[0]
-        tally[2] += self.iterations[1]
-        tally[3] += self.density_error
+        tally["steps"] += 1
+        for name, value in self.solver.diagnostics.items():
+            tally[name] += value
+        tally["density_error"] += self.solver.density_error
         return dt
 
-    def _phase(self, name: str, since: float) -> float:
+    def phase(self, name: str, since: float) -> float:
+        """Add the time since ``since`` to phase ``name`` of the run's statistics; returns now."""
         now = time.perf_counter()
         self.stats.phase_time[name] += now - since
         return now
 
-    def _time_step(self, mat, sound_speed: float, max_dt: float | None) -> float:
+    def time_step(self, sound_speed: float, max_dt: float | None) -> float:
+        """The stable step for the current motion (checked for a blow-up first), reaching
+        ``max_dt`` in equal steps when given. Incompressible solvers pass sound_speed 0."""
         v_max, a_max = max_norms(self.v, self.a)
         self._check_motion(v_max, a_max)
         s = self.scene.simulation
+        mat = self.material
         dt = stable_time_step(
             self.diameter,
             sound_speed,
@@ -285,84 +277,17 @@ class Simulation:
             dt = max_dt / math.ceil(max_dt / dt - 1e-9)
         return dt
 
-    def _step_wcsph(self, mat, nbr, count, xb, vb, bnbr, bcount, max_dt) -> float:
-        t = time.perf_counter()
-        wcsph.density_and_pressure(self.x, nbr, count, xb, vb, bnbr, bcount, mat, self.rho, self.p)
-        t = self._phase("density", t)
-        self.density_error = self._check_density()
-        wcsph.accelerations(
-            self.x, self.v, self.rho, self.p, nbr, count, xb, vb, bnbr, bcount, mat, True, self.a
-        )
-        t = self._phase("forces", t)
-        dt = self._time_step(mat, self.sound_speed, max_dt)
-        symplectic_euler(self.x, self.v, self.a, dt)
-        self._phase("integrate", t)
-        return dt
-
-    def _step_dfsph(self, mat, nbr, count, xb, vb, bnbr, bcount, max_dt) -> float:
-        """Bender & Koschier 2017, Algorithm 2 (see kapka.sph.dfsph)."""
-        solver = self.dfsph
-        neighbours = (nbr, count, xb, vb, bnbr, bcount)
-        t = time.perf_counter()
-        solver.prepare(self.x, nbr, count, xb, vb, bnbr, bcount)
-        self.rho[:] = solver.rho_ratio * mat.rest_density
-        t = self._phase("density", t)
-        self._check_density()
-        divergence_iterations = 0
-        if self.scene.dfsph.divergence_solver and self.last_dt > 0:
-            divergence_iterations = solver.solve_divergence(
-                self.x, self.v, neighbours, self.last_dt
-            )
-        t = self._phase("pressure solve", t)
-        wcsph.accelerations(
-            self.x, self.v, self.rho, self.p, nbr, count, xb, vb, bnbr, bcount, mat, False, self.a
-        )
-        t = self._phase("forces", t)
-        dt = self._time_step(mat, 0.0, max_dt)
-        if self._dfsph_dt_limit is not None:
-            dt = min(dt, self._dfsph_dt_limit)
-        v_start, kappa_start = self.v.copy(), solver.kappa_density.copy()
-        while True:
-            self.v += dt * self.a
-            density_iterations = solver.solve_density(self.x, self.v, neighbours, dt)
-            converged = solver.density_error <= 2 * solver.max_error
-            if converged or dt < 1e-3 * self.scene.simulation.max_time_step:
-                break
-            # The density solver ran out of iterations: reject the step and halve it
-            # (pressure could not spread through the fluid within one step of this size).
-            self.v[:] = v_start
-            solver.kappa_density[:] = kappa_start
-            dt *= 0.5
-        # after a rejection the step grows back by at most 1.5x a step, until the cap passes
-        # simulation.max_time_step; otherwise the CFL step alone decides
-        if not converged or self._dfsph_dt_limit is not None:
-            limit = 1.5 * dt
-            grown = converged and limit > self.scene.simulation.max_time_step
-            self._dfsph_dt_limit = None if grown else limit
-        self.p[:] = mat.rest_density * (solver.kappa_density + solver.kappa_divergence)
-        t = self._phase("pressure solve", t)
-        self.x += dt * self.v
-        self._phase("integrate", t)
-        self.iterations = (density_iterations, divergence_iterations)
-        self.density_error = solver.density_error
-        return dt
-
-    def pressure(self, density: np.ndarray) -> np.ndarray:
-        """The WCSPH equation of state (clamped at zero) applied to an array of densities."""
-        mat = self.material
-        ratio = np.asarray(density, np.float64) / mat.rest_density
-        return mat.stiffness * np.maximum(ratio**mat.exponent - 1.0, 0.0)
-
-    def gravity_at(self, t: float) -> float:
+    def gravity_at(self, t: float) -> tuple[float, float, float]:
         """Gravity at time t: full, or ramped as g (1 - cos(pi t / T)) / 2 for t < T
         (T = simulation.gravity_ramp), as in Adami et al. 2012's hydrostatic tank."""
         ramp = self.scene.simulation.gravity_ramp
         if t >= ramp:
-            return self.scene.gravity
-        return self.scene.gravity * 0.5 * (1.0 - math.cos(math.pi * t / ramp))
+            return self.gravity_vector
+        return tuple(g * 0.5 * (1.0 - math.cos(math.pi * t / ramp)) for g in self.gravity_vector)
 
-    def _check_density(self) -> float:
-        """Track the compression; stop on NaN or an average above the scene's bound."""
+    def check_density(self) -> float:
+        """Track the compression of ``rho``; stop on NaN or an average above the scene's
+        bound. Returns the average compression (rho - rho0)+ / rho0."""
         if self.particle_count == 0:
             return 0.0
         rho0 = self.material.rest_density
@@ -375,30 +300,12 @@ class Simulation:
             self._blowup("a density became infinite or NaN", "the time step is too large")
         bound = self.scene.simulation.max_density_error
         if mean_error > bound:
-            cause = (
-                f"fluid.stiffness = {self.scene.fluid.stiffness:g} Pa is too low for this "
-                "flow; try k >= rho0 (10 v_max)^2"
-                if self.dfsph is None
-                else DFSPH_UNSTABLE
-            )
             self._blowup(
                 f"average compression {100 * mean_error:.1f}% exceeds "
                 f"simulation.max_density_error = {100 * bound:g}%",
-                cause,
+                self.solver.likely_cause("compression"),
             )
         return mean_error
-
-    def _speed_limit(self) -> float:
-        """The speed no particle of a sound run reaches. WCSPH: ten times its speed of sound
-        sqrt(k gamma / rho0). DFSPH, which has no speed of sound (it ignores the stiffness):
-        ten times the fastest start plus a fall through the container's height,
-        sqrt(v0^2 + 2 g H), and at least 10 m/s."""
-        if self.dfsph is None:
-            return 10.0 * self.sound_speed
-        scene = self.scene
-        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
-        height = scene.container.max[1] - scene.container.min[1]
-        return 10.0 * max(math.sqrt(v0**2 + 2.0 * scene.gravity * height), 1.0)
 
     def _check_motion(self, v_max: float, a_max: float) -> None:
         if not (math.isfinite(v_max) and math.isfinite(a_max)):
@@ -406,19 +313,11 @@ class Simulation:
                 "a velocity or acceleration became infinite or NaN",
                 "the time step is too large (lower simulation.cfl or simulation.max_time_step)",
             )
-        if v_max <= self.speed_limit:
-            return
-        if self.dfsph is None:
+        if v_max > self.speed_limit:
             self._blowup(
-                f"the fastest particle moves at {v_max:.3g} m/s, ten times the speed "
-                f"of sound {self.sound_speed:.3g} m/s",
-                "fluid.stiffness is too low or the time step too large",
+                f"the fastest particle moves at {v_max:.3g} m/s, {self._speed_limit_meaning}",
+                self.solver.likely_cause("speed"),
             )
-        self._blowup(
-            f"the fastest particle moves at {v_max:.3g} m/s, ten times what a fall through "
-            "the container reaches",
-            DFSPH_UNSTABLE,
-        )
 
     def _blowup(self, what: str, cause: str) -> None:
         raise SimulationBlowup(
@@ -428,25 +327,35 @@ class Simulation:
 
     # ------------------------------------------------------------------ output
 
+    @property
+    def particle_fields(self) -> tuple[Field, ...]:
+        """The per-particle fields of every frame: the common ones and the solver's."""
+        return PARTICLE_FIELDS + self.solver.particle_fields
+
+    @property
+    def frame_fields(self) -> tuple[Field, ...]:
+        """The per-frame fields: the common ones and the solver's diagnostics."""
+        return FRAME_FIELDS + self.solver.frame_fields
+
+    def _empty_tally(self) -> dict[str, float]:
+        return {"steps": 0, "density_error": 0.0, **dict.fromkeys(self.solver.diagnostics, 0.0)}
+
     def frame(self, index: int = 0) -> Frame:
         """A copy of the current state in particle-id order, with the solver figures
         averaged over the steps since the last output frame."""
         order = np.argsort(self.ids, kind="stable")
         d = self.dimension
-        steps = max(self._since_frame[0], 1)
-        iterations, divergence, error = (total / steps for total in self._since_frame[1:])
+        tally = self._since_frame
+        steps = max(tally["steps"], 1)
+        state = {"id": self.ids, "position": self.x[:, :d], "velocity": self.v[:, :d]}
+        state |= {"density": self.rho, "pressure": self.p}
+        state |= {f.name: getattr(self.solver, f.name) for f in self.solver.particle_fields}
         return Frame(
             index=index,
             time=self.time,
             step=self.steps,
-            ids=self.ids[order],
-            position=self.x[order, :d],
-            velocity=self.v[order, :d],
-            density=self.rho[order].copy(),
-            pressure=self.p[order].copy(),
-            iterations=iterations,
-            divergence_iterations=divergence,
-            density_error=error,
+            particles={f.name: state[f.name][order] for f in self.particle_fields},
+            values={name: total / steps for name, total in tally.items() if name != "steps"},
             probes=self.probe_values() if self.scene.probes else None,
         )
 
@@ -514,7 +423,7 @@ class Simulation:
                 stats.simulated_time = self.time
                 stats.wall_time = time.perf_counter() - start
                 frame = self.frame(index)
-                self._since_frame = [0, 0.0, 0.0, 0.0]
+                self._since_frame = self._empty_tally()
                 if on_frame is not None:
                     on_frame(frame, self)
             stats.status = "completed"
@@ -532,17 +441,6 @@ class Simulation:
             stats.wall_time = time.perf_counter() - start
 
     def compute_initial_density(self) -> None:
-        """Sort, find neighbours and compute densities and pressures of the current state."""
-        nbr, count, bnbr, bcount = self._sort_and_find_neighbours()
-        wcsph.density_and_pressure(
-            self.x,
-            nbr,
-            count,
-            self.boundary_x,
-            self.boundary_volume,
-            bnbr,
-            bcount,
-            self.material,
-            self.rho,
-            self.p,
-        )
+        """Sort, find neighbours and compute densities (and pressures) of the current state."""
+        self.find_neighbours()
+        self.solver.initial_density(self.material)

@@ -18,6 +18,7 @@ import numpy as np
 
 from .runner import simulate
 from .scene import load_scene
+from .sph.solvers import SOLVERS
 
 MM_SHIFT = 0.175  # release delay of Martin & Moyce's gate in T, as Lethe's validation uses
 
@@ -57,24 +58,29 @@ def _plt():
     return plt
 
 
+def _tolerance(scene) -> float | None:
+    """The average density error the scene's solver iterates to (None: WCSPH)."""
+    name = scene.simulation.solver
+    return SOLVERS[name].tolerance(scene.solver_settings(name))
+
+
 # ----------------------------------------------------------------------------- hydrostatic
 
 
 def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """Resting column, 2D and 3D, WCSPH and DFSPH: time-averaged p(y) against rho0 g (H - y).
+    """Resting column, 2D and 3D, every solver: time-averaged p(y) against rho0 g (H - y).
 
     WCSPH passes when every bin below the top two particle layers is within 5% of rho0 g H
-    (H: the settled surface, lowered by rho0 g H^2 / 2k by the linear EOS). DFSPH passes when
-    its average density error stays below its tolerance plus 0.05%; its pressure (rho0 kappa,
-    the solvers' Lagrange multipliers) is shown, not asserted.
+    (H: the settled surface, lowered by rho0 g H^2 / 2k by the linear EOS). A solver with a
+    tolerance (DFSPH, IISPH) passes when its average density error stays below that tolerance
+    plus 0.05%; its pressure is shown, not asserted.
     """
     plt = _plt()
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.5), sharey=True)
+    cases = [(dim, solver) for dim in (2, 3) for solver in SOLVERS]
+    fig, axes = plt.subplots(1, len(cases), figsize=(4 * len(cases), 4.5), sharey=True)
     rows, passed = [], True
     radius = 0.01 if quick else 0.005
-    for ax, (dim, solver) in zip(
-        axes, [(2, "wcsph"), (2, "dfsph"), (3, "wcsph"), (3, "dfsph")], strict=True
-    ):
+    for ax, (dim, solver) in zip(axes, cases, strict=True):
         overrides = {"fluid.particle_radius": radius, "simulation.solver": solver}
         if dim == 3:
             overrides.update(
@@ -87,8 +93,9 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
             )
         scene = load_scene("hydrostatic", overrides)
         rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
+        tolerance = _tolerance(scene)
         fill, s = 0.4, scene.spacing
-        surface = fill * (1 - rho0 * g * fill / (2 * k)) if solver == "wcsph" else fill
+        surface = fill * (1 - rho0 * g * fill / (2 * k)) if tolerance is None else fill
         bins = np.arange(0.0, fill + s, s)
         sums, heights = np.zeros(len(bins)), np.zeros(len(bins))
         counts, errors = np.zeros(len(bins)), []
@@ -121,7 +128,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         exact = rho0 * g * (surface - centres[keep])
         worst = float(np.max(np.abs(profile - exact)) / (rho0 * g * surface))
         density_error = float(np.mean(errors))
-        ok = worst < 0.05 if solver == "wcsph" else (density_error < scene.dfsph.max_error + 0.0005)
+        ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005
         passed &= ok
         rows.append(
             f"| {dim}D | {solver} | {stats.particles:,} | {100 * worst:.2f}% | "
@@ -142,7 +149,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Hydrostatic column",
         passed,
         f"{'PASS' if passed else 'FAIL'}: WCSPH profiles within 5% of rho0 g H below the top "
-        "two layers; DFSPH average density error below tolerance + 0.05%",
+        "two layers; DFSPH and IISPH average density error below tolerance + 0.05%",
         "hydrostatic.png",
         [
             "| case | solver | particles | max profile error (of rho0 g H) | average density "
@@ -162,8 +169,8 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
 
 
 def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """Martin & Moyce (1952), n^2 = 2: surge front Z(T) and residual column H(tau), WCSPH and
-    DFSPH at two resolutions. Pass: front within 10% for T in [0.5, 2.5] after the gate delay
+    """Martin & Moyce (1952), n^2 = 2: surge front Z(T) and residual column H(tau), every
+    solver at two resolutions. Pass: front within 10% for T in [0.5, 2.5] after the gate delay
     (the unshifted error is reported too)."""
     plt = _plt()
     front_ref = reference_table("mm1952_n2eq2_a2.25in_front_table2.csv")
@@ -175,7 +182,7 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     ax_height.plot(height_ref[:, 0], height_ref[:, 1], "ks", label="Martin & Moyce 1952")
     rows, passed = [], True
     window = (front_ref[:, 0] >= 0.5) & (front_ref[:, 0] <= 2.5)
-    for solver in ("wcsph", "dfsph"):
+    for solver in SOLVERS:
         for n in resolutions:
             scene = load_scene(
                 "dam_break_2d",
@@ -360,10 +367,10 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
 
 def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     """3D dam break at one resolution: wall time per simulated second, steps and average
-    density error of WCSPH and DFSPH."""
+    density error of every solver."""
     radius, duration = (0.012, 0.1) if quick else (0.008, 0.4)
     rows = []
-    for solver in ("wcsph", "dfsph"):
+    for solver in SOLVERS:
         scene = load_scene(
             "dam_break",
             {
@@ -377,7 +384,7 @@ def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         def on_frame(frame, sim, errors=errors, iterations=iterations):
             if frame.index:
                 errors.append(frame.density_error)
-                iterations.append(frame.iterations)
+                iterations.append(frame.values.get("iterations", 0.0))
 
         t0 = time.perf_counter()
         stats = simulate(scene, on_frame=on_frame)

@@ -51,23 +51,47 @@ def select_frames(spec: str | None, count: int) -> range:
 
 @dataclass
 class Particles:
-    """One frame's particles in 3D (2D recordings get z = 0), float32."""
+    """One frame's per-particle fields in 3D (vectors of 2D recordings get z = 0): every field
+    the recording holds (see kapka.sph.fields), by name. Exporters write ``position``,
+    ``velocity`` and ``id`` in their formats' own slots and every scalar field beside them."""
 
     time: float
-    ids: np.ndarray  # (n,) int32
-    position: np.ndarray  # (n, 3)
-    velocity: np.ndarray  # (n, 3)
-    density: np.ndarray  # (n,)
+    fields: dict[str, np.ndarray]
 
     @classmethod
     def from_frame(cls, frame: Frame) -> Particles:
-        return cls(
-            frame.time,
-            np.asarray(frame.ids, np.int32),
-            to_3d(frame.position).astype(np.float32, copy=False),
-            to_3d(frame.velocity).astype(np.float32, copy=False),
-            np.asarray(frame.density, np.float32),
-        )
+        fields = {
+            name: to_3d(values).astype(np.float32, copy=False)
+            if np.ndim(values) == 2
+            else np.asarray(values)
+            for name, values in frame.particles.items()
+        }
+        return cls(frame.time, fields)
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.fields["id"].astype(np.int32, copy=False)
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.fields["position"]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.fields["velocity"]
+
+    @property
+    def density(self) -> np.ndarray:
+        return self.fields["density"]
+
+    @property
+    def scalars(self) -> dict[str, np.ndarray]:
+        """The one-component fields other than id (density, pressure, ...), float32."""
+        return {
+            name: values.astype(np.float32, copy=False)
+            for name, values in self.fields.items()
+            if values.ndim == 1 and name != "id"
+        }
 
     @property
     def speed(self) -> np.ndarray:

@@ -1,6 +1,7 @@
 """Binary PLY files (little endian, the layout of Turk's PLY format), one per frame.
 
-Particles carry ``x y z`` (position), ``vx vy vz`` (velocity), ``density`` and ``id``; meshes
+Particles carry ``x y z`` (position), ``vx vy vz`` (velocity), every scalar field of the
+recording (``density``, ``pressure``, a solver's own) and ``id``; meshes
 carry ``x y z``, ``nx ny nz`` (normals) and triangles in ``vertex_indices``. Houdini's File
 node reads ``name_$F4.ply``; Blender imports one file (File > Import > Stanford PLY) or the
 sequence through a sequence add-on.
@@ -51,6 +52,7 @@ def write_ply(path: Path, vertex: dict[str, np.ndarray], triangles: np.ndarray |
 
 
 def particle_properties(particles: Particles) -> dict[str, np.ndarray]:
+    """x y z, vx vy vz, every scalar field (density, pressure, ...) and id."""
     p, v = particles.position, particles.velocity
     return {
         "x": p[:, 0],
@@ -59,8 +61,8 @@ def particle_properties(particles: Particles) -> dict[str, np.ndarray]:
         "vx": v[:, 0],
         "vy": v[:, 1],
         "vz": v[:, 2],
-        "density": particles.density,
-        "id": particles.ids.astype(np.int32),
+        **particles.scalars,
+        "id": particles.ids,
     }
 
 

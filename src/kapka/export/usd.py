@@ -45,9 +45,6 @@ class UsdStage:
 
     def points(self, name: str = "fluid") -> UsdGeom.Points:
         points = UsdGeom.Points.Define(self.stage, f"{ROOT}/{name}")
-        UsdGeom.PrimvarsAPI(points).CreatePrimvar(
-            "density", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex
-        )
         return points
 
     def mesh(self, name: str = "surface") -> UsdGeom.Mesh:
@@ -65,15 +62,17 @@ class UsdStage:
 def add_particles(
     points: UsdGeom.Points, code: float, particles: Particles, diameter: float
 ) -> None:
-    """Positions, velocities, widths, ids, density and extent of one frame at time ``code``."""
+    """Positions, velocities, widths, ids, extent and a vertex primvar per scalar field
+    (density, pressure, ...) of one frame at time ``code``."""
     n = len(particles.ids)
     points.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(particles.position), code)
     points.GetVelocitiesAttr().Set(Vt.Vec3fArray.FromNumpy(particles.velocity), code)
     points.GetWidthsAttr().Set(Vt.FloatArray.FromNumpy(np.full(n, diameter, np.float32)), code)
     points.GetIdsAttr().Set(Vt.Int64Array.FromNumpy(particles.ids.astype(np.int64)), code)
-    UsdGeom.PrimvarsAPI(points).GetPrimvar("density").Set(
-        Vt.FloatArray.FromNumpy(particles.density), code
-    )
+    primvars = UsdGeom.PrimvarsAPI(points)
+    for name, values in particles.scalars.items():
+        primvar = primvars.CreatePrimvar(name, Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        primvar.Set(Vt.FloatArray.FromNumpy(values), code)
     points.GetExtentAttr().Set(_extent(particles.position, diameter / 2), code)
 
 

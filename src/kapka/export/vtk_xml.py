@@ -1,7 +1,8 @@
 """ParaView time series: a ``.pvd`` collection and one VTK XML PolyData (``.vtp``) per frame.
 
 Each ``.vtp`` holds the particles as points with a vertex cell each (so every representation
-draws them) and the point data ``velocity``, ``speed``, ``density`` and ``id``, compressed.
+draws them) and the point data ``velocity``, ``speed``, every scalar field of the recording
+(``density``, ``pressure``, ...) and ``id``, compressed.
 The ``.pvd`` lists the files with their simulated times: ParaView opens it in one step
 (File > Open, the ``.pvd``, Apply) and its time controls step through the frames.
 """
@@ -63,12 +64,8 @@ def particle_polydata(particles: Particles) -> vtkPolyData:
     poly = _polydata(particles.position)
     poly.SetVerts(_cells(np.arange(n + 1), np.arange(n)))
     data = poly.GetPointData()
-    for name, values in (
-        ("velocity", particles.velocity),
-        ("speed", particles.speed),
-        ("density", particles.density),
-        ("id", particles.ids),
-    ):
+    arrays = {"velocity": particles.velocity, "speed": particles.speed}
+    for name, values in (arrays | particles.scalars | {"id": particles.ids}).items():
         array = numpy_to_vtk(np.ascontiguousarray(values), deep=True)
         array.SetName(name)
         data.AddArray(array)

@@ -11,7 +11,7 @@ from pathlib import Path
 import viser
 
 from ..recording import Recording, RecordingError
-from ..scene import BUILTIN_SCENES, Scene, SceneError, load_scene, schema
+from ..scene import Scene, SceneError, builtin_scenes, load_scene, schema
 from .jobs import SimulationJob
 from .view import FluidView
 
@@ -30,7 +30,7 @@ VIEW_INTERVAL = 0.3  # s between 3D view updates while a run goes on
 
 def scene_choices(directory: Path) -> list[str]:
     """Built-in scene names, then the TOML files of ``directory``."""
-    return list(BUILTIN_SCENES) + sorted(p.name for p in directory.glob("*.toml"))
+    return builtin_scenes() + sorted(p.name for p in directory.glob("*.toml"))
 
 
 def _value(scene: Scene, key: str):
@@ -129,7 +129,7 @@ class SimulateTab:
     # ------------------------------------------------------------------ the form
 
     def _source(self, name: str) -> str:
-        return name if name in BUILTIN_SCENES else str(self.directory / name)
+        return name if name in builtin_scenes() else str(self.directory / name)
 
     def load(self, name: str) -> None:
         """Fill the form from a scene."""

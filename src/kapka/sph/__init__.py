@@ -23,12 +23,12 @@ def kernels_are_cached() -> bool:
     Reads Numba's cache index, which is empty when missing or older than the source; any
     doubt answers False, which only costs a message.
     """
-    from . import grid, wcsph
+    from . import forces, grid
 
     try:
         return all(
             kernel._cache._cache_file._load_index()
-            for kernel in (grid.build_neighbour_lists, wcsph.accelerations)
+            for kernel in (grid.build_neighbour_lists, forces.accelerations)
         )
     except Exception:  # a private Numba API: never let it break a run
         return False

@@ -11,6 +11,11 @@ With support radius h and q = |r| / h:
 The gradient is grad W = s_d r / (|r| h) * dW/dq, written here as a scalar factor times r so
 that a caller multiplies it by the pair's difference vector without dividing by |r| itself.
 Scalars are float64 inside the kernels; particle arrays are float32.
+
+The kernel every SPH sum of kapka uses is chosen once, at the end of this module
+(``kernel_w``, ``kernel_grad_factor``, ``kernel_constant``); the other modules import those
+names only. Numba's cache does not follow such a change into the modules that call them:
+clear ``__pycache__`` after switching the kernel.
 """
 
 import math
@@ -18,7 +23,7 @@ import math
 from numba import njit
 
 
-def kernel_constant(dimension: int, h: float) -> float:
+def cubic_constant(dimension: int, h: float) -> float:
     """Normalisation s_d of the cubic spline in 1, 2 or 3 dimensions (support radius h)."""
     if dimension == 1:
         return 4.0 / (3.0 * h)
@@ -53,3 +58,9 @@ def cubic_grad_factor(r, inv_h, sigma):
         t = 1.0 - q
         dwdq = -6.0 * t * t
     return sigma * dwdq * inv_h / r
+
+
+# The smoothing kernel of every SPH sum in kapka, chosen in this one place.
+kernel_w = cubic_w
+kernel_grad_factor = cubic_grad_factor
+kernel_constant = cubic_constant

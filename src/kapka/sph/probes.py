@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .kernels import cubic_w
+from .kernels import kernel_w
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -28,7 +28,7 @@ def kernel_sums(xq, xs, values, nbr, count, volume, inv_h, sigma, weight, weight
         for k in range(count[i]):
             j = nbr[i, k]
             d0, d1, d2 = xq[i, 0] - xs[j, 0], xq[i, 1] - xs[j, 1], xq[i, 2] - xs[j, 2]
-            w = volume * cubic_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+            w = volume * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
             w_sum += w
             v_sum += w * values[j]
         weight[i] = w_sum

@@ -1,0 +1,19 @@
+"""Boundary methods: how solid walls act on the fluid, one module per method.
+
+A boundary method is a class built from the scene, the neighbour grid and the fluid's
+constants, with
+
+- ``x``: its particle positions (recorded for the viewers), ``find_neighbours(x)`` after every
+  sort of the fluid particles;
+- ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
+- ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
+  incompressible solvers' pressure terms;
+- ``forces(x, v, rho, p, mat, with_pressure, out)``: the wall's pressure push (if asked) and
+  friction on every fluid particle.
+
+Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks it.
+"""
+
+from .akinci2012 import Akinci2012
+
+BOUNDARIES = {"akinci2012": Akinci2012}

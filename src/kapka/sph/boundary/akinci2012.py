@@ -1,0 +1,201 @@
+"""Solid walls as boundary particles (Akinci et al. 2012, "Versatile rigid-fluid coupling").
+
+A wall is sampled by a few layers of particles on the fluid's lattice spacing. Each boundary
+particle b gets the volume V_b = 1 / sum_k W_bk over its boundary neighbours k (Akinci 2012,
+Eq. 4), so an irregular or thin sampling still weighs right. Boundary particles contribute
+rho0 V_b W_ib to a fluid particle's density (Eq. 6) and push with a pressure force in which the
+boundary mirrors the fluid particle's own pressure (Eq. 10 with p_b = p_i, rho_b = rho_i).
+
+Under WCSPH a wall particle b takes the fluid particle's pressure plus the hydrostatic
+difference between them, p_b = p_i + rho_i g . (x_b - x_i) (the gravity term of Adami et al.
+2012, Eq. 27), so a fluid at rest on a floor feels the pressure of the fluid that would
+continue below it. Friction is Monaghan's viscosity against a wall at rest (Akinci 2012,
+Eq. 11), with V_b in place of m_j / rho_j.
+
+Because the sum of Eq. 4 misses the fluid side of a wall, it over-weights a wall particle: a
+fluid particle resting on its lattice next to a flat wall sees 3.0% (2D) or 2.6% (3D) more
+than the rest density, a pressure of 0.03 k that kicks a fluid at rest away from the walls at
+the first step (ten times the hydrostatic pressure of the 2D dam break). :func:`wall_scale`
+solves once, from the kernel and the sampling alone, for the factor gamma on all V_b that
+makes that flat-wall density exact, the boundary contribution scaling gamma of Gissler et al.
+2019 / Band et al. 2018 computed rather than chosen.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from ..grid import GridGeometry, NeighbourSearch
+from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
+from ..material import Material
+from ..viscosity import monaghan_pair
+from .sampling import container_walls, solid_box
+
+
+class Akinci2012:
+    """Boundary particles of the container and the obstacles, with their volumes."""
+
+    def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
+        layers = scene.walls.layers
+        c = scene.container
+        parts = [container_walls(c.min, c.max, diameter, layers)]
+        for obstacle in scene.obstacles:
+            parts.append(solid_box(obstacle.min, obstacle.max, diameter, layers))
+        points = np.concatenate(parts)
+        self.h, self.sigma = material.h, material.sigma
+        self.search = NeighbourSearch(geometry, material.h)
+        inside, order, self._start = self.search.sort(points)
+        self.x = np.ascontiguousarray(points[inside][order])
+        nbr, count = self.search.neighbours(self.x, self.x, self._start)
+        gamma = wall_scale(
+            material.dimension,
+            diameter,
+            material.h,
+            layers,
+            material.mass / material.rest_density,
+        )
+        self.volume = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
+        self.nbr = np.empty((0, 1), np.int32)
+        self.count = np.zeros(0, np.int32)
+
+    def find_neighbours(self, x: np.ndarray) -> None:
+        """Wall neighbours of every fluid particle (call after each sort of the fluid)."""
+        self.nbr, self.count = self.search.neighbours(x, self.x, self._start)
+
+    def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
+        """out_i = sum_b V_b W_ib (float64)."""
+        wall_volume_sums(
+            x, self.x, self.volume, self.nbr, self.count, 1.0 / self.h, self.sigma, out
+        )
+
+    def volume_and_gradient_sums(self, x: np.ndarray, out: np.ndarray, grad: np.ndarray) -> None:
+        """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib (float64)."""
+        wall_volume_and_gradient_sums(
+            x, self.x, self.volume, self.nbr, self.count, 1.0 / self.h, self.sigma, out, grad
+        )
+
+    def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
+        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64)."""
+        wall_forces(
+            x, v, rho, p, self.x, self.volume, self.nbr, self.count, mat, with_pressure, out
+        )
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def boundary_volumes(xb, nbr, count, inv_h, sigma):
+    """Akinci 2012, Eq. 4: V_b = 1 / sum_k W(x_b - x_k), the particle itself included."""
+    n = xb.shape[0]
+    volume = np.empty(n, np.float32)
+    for b in prange(n):
+        total = 0.0  # the neighbour list includes b itself
+        for k in range(count[b]):
+            j = nbr[b, k]
+            dx = xb[b, 0] - xb[j, 0]
+            dy = xb[b, 1] - xb[j, 1]
+            dz = xb[b, 2] - xb[j, 2]
+            total += kernel_w(np.sqrt(dx * dx + dy * dy + dz * dz), inv_h, sigma)
+        volume[b] = 1.0 / total
+    return volume
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_volume_sums(x, xb, vb, nbr, count, inv_h, sigma, out):
+    """Akinci 2012, Eq. 6 over rho0: out_i = sum_b V_b W_ib."""
+    for i in prange(x.shape[0]):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        total = 0.0
+        for k in range(count[i]):
+            b = nbr[i, k]
+            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+            total += vb[b] * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        out[i] = total
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, inv_h, sigma, out, grad):
+    """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib, in one pass."""
+    for i in prange(x.shape[0]):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        total = 0.0
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        for k in range(count[i]):
+            b = nbr[i, k]
+            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+            r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            total += vb[b] * kernel_w(r, inv_h, sigma)
+            g = vb[b] * kernel_grad_factor(r, inv_h, sigma)
+            w0 += g * d0
+            w1 += g * d1
+            w2 += g * d2
+        out[i] = total
+        grad[i, 0] = w0
+        grad[i, 1] = w1
+        grad[i, 2] = w2
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_forces(x, v, rho, p, xb, vb, nbr, count, mat, with_pressure, out):
+    """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
+    Eq. 11 friction (Monaghan's Laplacian against a wall at rest, times walls.viscosity)."""
+    inv_h = 1.0 / mat.h
+    h2 = mat.h * mat.h
+    g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
+    wall_pressure = mat.rest_density if with_pressure else 0.0  # a multiplier, not a branch
+    for i in prange(x.shape[0]):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        pi_term = p[i] / (rho[i] * rho[i])
+        inv_rho2 = 1.0 / (rho[i] * rho[i])
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for k in range(count[i]):
+            b = nbr[i, k]
+            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            g = kernel_grad_factor(np.sqrt(r2), inv_h, mat.sigma)
+            p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
+            s = -wall_pressure * vb[b] * (pi_term + p_wall * inv_rho2) * g
+            if mat.wall_viscosity != 0.0:
+                vdx = vi0 * d0 + vi1 * d1 + vi2 * d2
+                s += mat.wall_viscosity * monaghan_pair(vdx, r2, h2, vb[b], g, mat.dimension)
+            a0 += s * d0
+            a1 += s * d1
+            a2 += s * d2
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2
+
+
+def wall_scale(
+    dimension: int, diameter: float, h: float, layers: int, fluid_volume: float
+) -> float:
+    """gamma with rho = rho0 for a fluid particle on its lattice next to a flat wall.
+
+    The flat wall: ``layers`` lattice layers at y = -(k + 1/2) D, the fluid's lattice rows at
+    y = (k + 1/2) D; the fluid particle probed sits in the first row, the wall particle whose
+    Akinci volume stands for all of them in the middle of the first layer.
+    """
+    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
+    reach = int(np.ceil(h / diameter)) + 1
+    lateral = np.arange(-2 * reach, 2 * reach + 1) * diameter
+    wall_rows = -(np.arange(layers) + 0.5) * diameter
+    fluid_rows = (np.arange(reach + 1) + 0.5) * diameter
+
+    def points(rows):
+        axes = [lateral, rows] + [lateral] * (dimension - 2)
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+    def kernel_sum(cloud, at):
+        r = np.linalg.norm(cloud - at, axis=1)
+        return sum(kernel_w(float(ri), inv_h, sigma) for ri in r if ri < h)
+
+    wall, fluid = points(wall_rows), points(fluid_rows)
+    probe = np.zeros(dimension)
+    probe[1] = 0.5 * diameter
+    wall_volume = 1.0 / kernel_sum(wall, -probe)
+    fluid_part = fluid_volume * kernel_sum(fluid, probe)
+    wall_part = wall_volume * kernel_sum(wall, probe)
+    return (1.0 - fluid_part) / wall_part

@@ -1,0 +1,30 @@
+"""Density by summation: rho_i = sum_j m_j W_ij + rho0 sum_b V_b W_ib (Koschier et al. 2019,
+Eq. 6, with the boundary's share of Akinci et al. 2012, Eq. 6, computed by the boundary)."""
+
+import numpy as np
+from numba import njit, prange
+
+from .kernels import kernel_w
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def density_at(i, x, nbr, count, wall_sum, mass, rest_density, inv_h, sigma):
+    """rho_i (float64); the neighbour list includes i itself, ``wall_sum`` is the boundary's
+    sum_b V_b W_ib."""
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    fluid = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+        fluid += kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+    return mass * fluid + rest_density * wall_sum[i]
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def summation_density(x, nbr, count, wall_sum, mat, rho):
+    """rho_i of every fluid particle."""
+    inv_h = 1.0 / mat.h
+    for i in prange(x.shape[0]):
+        rho[i] = density_at(
+            i, x, nbr, count, wall_sum, mat.mass, mat.rest_density, inv_h, mat.sigma
+        )

@@ -1,0 +1,49 @@
+"""Fields: the quantities a run publishes, declared once with their type and unit.
+
+Per-particle fields are the rows of every frame (the recording writer and reader, ``repair``
+and every exporter iterate them); per-frame fields are the columns of the frame table. A
+solver adds its own (DFSPH its iteration counts) through ``Solver.particle_fields`` and
+``Solver.frame_fields``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+VECTOR = 0  # components of a vector field: the scene's dimension
+
+
+@dataclass(frozen=True)
+class Field:
+    """One published quantity: its name in recordings and exports, type, size and unit."""
+
+    name: str
+    dtype: str  # a NumPy type name
+    components: int  # 1 for a scalar, VECTOR for one entry per dimension
+    unit: str
+    doc: str
+
+    def shape(self, dimension: int) -> tuple[int, ...]:
+        """Shape of one row: () for a scalar, (d,) for a vector."""
+        return (dimension,) if self.components == VECTOR else ()
+
+
+PARTICLE_FIELDS = (
+    Field("id", "int32", 1, "", "particle number, the same in every frame"),
+    Field("position", "float32", VECTOR, "m", "position"),
+    Field("velocity", "float32", VECTOR, "m/s", "velocity"),
+    Field("density", "float32", 1, "kg/m^3", "density by summation (fluid and walls)"),
+    Field("pressure", "float32", 1, "Pa", "pressure: EOS (WCSPH) or the solver's (DFSPH, IISPH)"),
+)
+
+FRAME_FIELDS = (
+    Field("time", "float64", 1, "s", "simulated time of the frame"),
+    Field("step", "int64", 1, "", "time steps taken before the frame"),
+    Field("wall_time", "float64", 1, "s", "wall-clock seconds since the run started"),
+    Field("offset", "int64", 1, "", "first row of the frame in the particle arrays"),
+    Field("count", "int64", 1, "", "particles in the frame"),
+    Field("particles_lost", "int64", 1, "", "particles removed so far (left the domain)"),
+    Field(
+        "density_error", "float64", 1, "", "average (rho - rho0)/rho0 per step since the last frame"
+    ),
+)

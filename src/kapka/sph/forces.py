@@ -1,0 +1,63 @@
+"""The accelerations every solver shares, in one pass over the fluid neighbours.
+
+a_i = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij   (symmetric pressure gradient,
+                                                           Koschier et al. 2019, Eq. 31)
+      + nu lap v_i                                       (Monaghan 2005, kapka.sph.viscosity)
+      - (kappa / m_i) sum_j m_j x_ij W_ij                  (Becker & Teschner 2007, Eq. 8)
+      + g + the boundary's pressure push and friction    (computed before, ``wall``).
+
+The pressure term is skipped (``with_pressure`` false) by the incompressible solvers, which
+use this for their non-pressure forces.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from .kernels import kernel_grad_factor, kernel_w
+from .surface_tension import becker_cohesion_pair
+from .viscosity import monaghan_pair
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, a):
+    """Pressure (if ``with_pressure``), viscosity, cohesion, gravity and the wall's
+    acceleration ``wall`` (n, 3) of every fluid particle, into ``a``."""
+    inv_h = 1.0 / mat.h
+    h2 = mat.h * mat.h
+    m = mat.mass
+    g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
+    # multipliers rather than branches: a branch in the pair loop costs a third of its speed
+    m_pressure = m if with_pressure else 0.0
+    for i in prange(x.shape[0]):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        pi_term = p[i] / (rho[i] * rho[i])
+        a0 = g0
+        a1 = g1
+        a2 = g2
+        lap0 = 0.0
+        lap1 = 0.0
+        lap2 = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            r = np.sqrt(r2)
+            g = kernel_grad_factor(r, inv_h, mat.sigma)
+            s = -m_pressure * (pi_term + p[j] / (rho[j] * rho[j])) * g
+            if mat.surface_tension != 0.0:
+                s += becker_cohesion_pair(mat.surface_tension, 1.0, kernel_w(r, inv_h, mat.sigma))
+            vdx = (vi0 - v[j, 0]) * d0 + (vi1 - v[j, 1]) * d1 + (vi2 - v[j, 2]) * d2
+            lap = monaghan_pair(vdx, r2, h2, m / rho[j], g, mat.dimension)
+            a0 += s * d0
+            a1 += s * d1
+            a2 += s * d2
+            lap0 += lap * d0
+            lap1 += lap * d1
+            lap2 += lap * d2
+        a0 += mat.viscosity * lap0
+        a1 += mat.viscosity * lap1
+        a2 += mat.viscosity * lap2
+        a[i, 0] = a0 + wall[i, 0]
+        a[i, 1] = a1 + wall[i, 1]
+        a[i, 2] = a2 + wall[i, 2]

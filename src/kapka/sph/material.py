@@ -1,0 +1,30 @@
+"""The constants of one time step, passed to the compiled kernels as one small record."""
+
+from typing import NamedTuple
+
+
+class Material(NamedTuple):
+    """Fluid constants and the step's gravity; a NamedTuple so Numba reads it in a kernel."""
+
+    mass: float
+    rest_density: float
+    stiffness: float
+    exponent: float  # 1 = linear EOS, else Tait exponent gamma
+    viscosity: float
+    wall_viscosity: float
+    surface_tension: float
+    gravity_x: float  # the gravity vector (m/s^2), z = 0 in 2D; three scalars because a
+    gravity_y: float  # record holding a tuple cannot enter Numba's parallel loops
+    gravity_z: float
+    h: float
+    sigma: float
+    dimension: int
+
+    @property
+    def gravity(self) -> tuple[float, float, float]:
+        return (self.gravity_x, self.gravity_y, self.gravity_z)
+
+    def with_gravity(self, gravity) -> "Material":
+        """The same constants under another gravity vector."""
+        gx, gy, gz = gravity
+        return self._replace(gravity_x=gx, gravity_y=gy, gravity_z=gz)

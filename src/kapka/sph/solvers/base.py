@@ -1,0 +1,84 @@
+"""The solver interface: a solver owns its time step, the simulation owns everything else.
+
+:class:`~kapka.simulation.Simulation` holds the particles (``x``, ``v``, ``a``, ``rho``,
+``p``), sorts them and finds their neighbours (``nbr``, ``count``; the boundary's with
+``sim.boundary``), checks the motion and the compression, and hands frames out. Every step it
+calls ``solver.step(mat, max_dt)``, which computes densities, forces and pressure, chooses the
+step with ``sim.time_step``, integrates, and returns the step taken.
+
+A solver declares, as class attributes:
+
+- ``name`` (the scene's ``simulation.solver``) and ``title`` (its paper);
+- ``Settings``: a dataclass of declared settings (:func:`kapka.sph.setting.setting`), read
+  from the scene's ``[name]`` table, or None;
+- ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
+- ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
+- ``carried``: names of its per-particle arrays that must follow the particles when sorted.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from ..fields import Field
+from ..material import Material
+
+
+class Solver:
+    """Base of the pressure solvers (see the module docstring for the contract)."""
+
+    name: ClassVar[str]
+    title: ClassVar[str]
+    Settings: ClassVar[type | None] = None
+    frame_fields: ClassVar[tuple[Field, ...]] = ()
+    particle_fields: ClassVar[tuple[Field, ...]] = ()
+    carried: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, sim, settings=None):
+        self.sim = sim
+        self.settings = settings
+        self.density_error = 0.0  # average density error the last step achieved
+        self.diagnostics = {f.name: 0.0 for f in self.frame_fields}  # of the last step
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def step(self, mat: Material, max_dt: float | None) -> float:
+        """Advance the particles by one step (at most ``max_dt``); return the step taken."""
+        raise NotImplementedError
+
+    def initial_density(self, mat: Material) -> None:
+        """Densities (and pressures) of the state before the first step, for frame 0."""
+        raise NotImplementedError
+
+    @classmethod
+    def tolerance(cls, settings) -> float | None:
+        """The average density error the solver iterates to under ``settings``, or None for
+        a solver without one (WCSPH)."""
+        return None
+
+    def speed_limit(self) -> tuple[float, str]:
+        """A speed no particle of a sound run reaches, and what it is, for the blow-up check.
+
+        Incompressible solvers have no speed of sound: ten times the fastest start plus a fall
+        through the container, sqrt(v0^2 + 2 |g| H), and at least 10 m/s."""
+        scene = self.sim.scene
+        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
+        g = np.asarray(self.sim.gravity_vector, float)
+        gravity = math.sqrt(float(g @ g))
+        extent = np.asarray(scene.container.max, float) - np.asarray(scene.container.min, float)
+        height = float(np.abs(g[: len(extent)] / gravity) @ extent) if gravity > 0 else 0.0
+        limit = 10.0 * max(math.sqrt(v0**2 + 2.0 * gravity * height), 1.0)
+        return limit, "ten times what a fall through the container reaches"
+
+    def likely_cause(self, trouble: str) -> str:
+        """The likely cause of a blow-up: ``trouble`` is "compression" or "speed"."""
+        raise NotImplementedError
+
+    def buffer(self, name: str, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
+        """A scratch array reused between steps (new when the particle count changes)."""
+        values = self._buffers.get(name)
+        if values is None or values.shape != shape:
+            values = self._buffers[name] = np.empty(shape, dtype)
+        return values

@@ -1,0 +1,251 @@
+"""Divergence-free SPH (Bender & Koschier 2015, SCA; 2017, IEEE TVCG 23(3)).
+
+Two pressure solvers per step keep the fluid incompressible at time steps many times those of
+WCSPH (2017, Algorithm 2, in SPlisHSPlasH's order):
+
+1. with the positions of the step, the densities rho_i and the factor
+   alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2)  (2017, Eq. 12,
+   volumes V_j = m_j / rho0, wall particles in the first sum only);
+2. the divergence solver drives D rho / Dt to zero (2017, Eq. 15-17);
+3. non-pressure forces, the CFL time step, v* = v + dt a;
+4. the density solver drives the predicted density rho* = rho + dt D rho / Dt to rho0
+   (2017, Eq. 9-11);
+5. x += dt v*.
+
+Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whose velocity
+correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b kappa_i grad W_ib),
+stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``). kappa is
+kept non-negative (a projected Jacobi iteration, so that a free surface never pulls), and each
+solver's kappa of the last step warm-starts the next (2017, Sec. 4.3). The fluid's pressure is
+p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver).
+
+When the density solver runs out of iterations the step is rejected and halved (pressure could
+not spread through the fluid within one step of this size); afterwards the step grows back by
+at most 1.5x a step until the cap passes ``simulation.max_time_step``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from ..density import summation_density
+from ..fields import Field
+from ..forces import accelerations
+from ..material import Material
+from ..setting import setting
+from .base import Solver
+from .pressure_terms import apply_kappa, density_factor_and_gradients, velocity_divergence
+
+MIN_ITERATIONS = 2  # as SPlisHSPlasH's minIterations
+RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 2014, Sec. 3.2)
+REJECTED_ERROR = 2.0  # a step whose density error ends above this times max_error is redone
+GROWTH = 1.5  # after a rejection the step grows by at most this factor a step
+SMALLEST_STEP = 1e-3  # of simulation.max_time_step: below it a step is accepted as it is
+
+
+@dataclass
+class DFSPHSettings:
+    """Tolerances of the divergence-free solver (Bender & Koschier 2015)."""
+
+    max_error: float = setting(
+        1e-4,
+        "",
+        "density solver: average density error to reach (1e-4 = 0.01%)",
+        low=0.0,
+        low_open=True,
+    )
+    max_divergence_error: float = setting(
+        1e-3,
+        "",
+        "divergence solver: average density change per step to reach (1e-3 = 0.1%)",
+        low=0.0,
+        low_open=True,
+    )
+    max_iterations: int = setting(100, "", "iterations at most, per solver and step", low=1)
+    divergence_solver: bool = setting(True, "", "run the divergence solver")
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def kappa_update(source, alpha, scale, kappa_step, kappa_total):
+    """One relaxed, projected Jacobi iteration: kappa_total += RELAXATION source alpha scale,
+    kept >= 0 (a free surface must not pull); kappa_step is the change to apply."""
+    for i in prange(source.shape[0]):
+        new = max(kappa_total[i] + RELAXATION * source[i] * alpha[i] * scale, 0.0)
+        kappa_step[i] = new - kappa_total[i]
+        kappa_total[i] = new
+
+
+class DFSPH(Solver):
+    """The two DFSPH solvers and their warm-start state."""
+
+    name = "dfsph"
+    title = "Bender & Koschier 2017"
+    Settings = DFSPHSettings
+    frame_fields = (
+        Field("iterations", "float64", 1, "", "density solver iterations per step"),
+        Field("divergence_iterations", "float64", 1, "", "divergence solver iterations per step"),
+    )
+    carried = ("kappa_density", "kappa_divergence")
+
+    def __init__(self, sim, settings: DFSPHSettings):
+        super().__init__(sim, settings)
+        self.volume = sim.material.mass / sim.material.rest_density
+        self.inv_h, self.sigma = 1.0 / sim.h, sim.material.sigma
+        self.full_neighbourhood = sim.lattice_neighbours  # neighbours (self included) inside
+        self.kappa_density = np.zeros(0, np.float32)
+        self.kappa_divergence = np.zeros(0, np.float32)
+        self.rho_ratio = np.zeros(0, np.float32)
+        self.alpha = np.zeros(0, np.float32)
+        self.divergence_error = 0.0
+        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
+        self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
+        self._dt_limit: float | None = None  # step cap while recovering from a rejection
+
+    @classmethod
+    def tolerance(cls, settings: DFSPHSettings) -> float:
+        return settings.max_error
+
+    def likely_cause(self, trouble: str) -> str:
+        return (
+            "the time step is too large for the solver (lower simulation.cfl) or "
+            "dfsph.max_iterations too small"
+        )
+
+    def initial_density(self, mat: Material) -> None:
+        sim = self.sim
+        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
+        sim.boundary.volume_sums(sim.x, wall_sum)
+        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
+        sim.p[:] = 0.0
+
+    def step(self, mat: Material, max_dt: float | None) -> float:
+        """Bender & Koschier 2017, Algorithm 2."""
+        sim, s = self.sim, self.settings
+        t = time.perf_counter()
+        self.prepare()
+        sim.rho[:] = self.rho_ratio * mat.rest_density
+        t = sim.phase("density", t)
+        sim.check_density()
+        divergence_iterations = 0
+        if s.divergence_solver and sim.last_dt > 0:
+            divergence_iterations = self.solve_divergence(sim.v, sim.last_dt)
+        t = sim.phase("pressure solve", t)
+        wall = self.buffer("wall_force", (sim.particle_count, 3))
+        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
+        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+        t = sim.phase("forces", t)
+        dt = sim.time_step(0.0, max_dt)
+        if self._dt_limit is not None:
+            dt = min(dt, self._dt_limit)
+        max_step = sim.scene.simulation.max_time_step
+        v_start, kappa_start = sim.v.copy(), self.kappa_density.copy()
+        while True:
+            sim.v += dt * sim.a
+            density_iterations = self.solve_density(sim.v, dt)
+            converged = self.density_error <= REJECTED_ERROR * s.max_error
+            if converged or dt < SMALLEST_STEP * max_step:
+                break
+            sim.v[:] = v_start
+            self.kappa_density[:] = kappa_start
+            dt *= 0.5
+        if not converged or self._dt_limit is not None:
+            limit = GROWTH * dt
+            grown = converged and limit > max_step
+            self._dt_limit = None if grown else limit
+        sim.p[:] = mat.rest_density * (self.kappa_density + self.kappa_divergence)
+        t = sim.phase("pressure solve", t)
+        sim.x += dt * sim.v
+        sim.phase("integrate", t)
+        self.diagnostics["iterations"] = density_iterations
+        self.diagnostics["divergence_iterations"] = divergence_iterations
+        return dt
+
+    def prepare(self) -> None:
+        """Densities, factors alpha and the stored gradients of this step's positions."""
+        sim = self.sim
+        n = sim.particle_count
+        if self.rho_ratio.shape[0] != n:
+            self.rho_ratio = np.empty(n, np.float32)
+            self.alpha = np.empty(n, np.float32)
+        for name in self.carried:
+            if getattr(self, name).shape[0] != n:
+                setattr(self, name, np.zeros(n, np.float32))
+        capacity = sim.nbr.shape[1]
+        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
+            self.grad = np.empty((n, capacity, 3), np.float32)
+            self.wall_grad = np.empty((n, 3), np.float32)
+        wall_sum = self.buffer("wall_sum", (n,))
+        wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
+        sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
+        density_factor_and_gradients(
+            sim.x,
+            sim.nbr,
+            sim.count,
+            wall_sum,
+            wall_grad_sum,
+            self.volume,
+            self.inv_h,
+            self.sigma,
+            self.rho_ratio,
+            self.alpha,
+            self.grad,
+            self.wall_grad,
+        )
+
+    def solve_divergence(self, v, dt: float) -> int:
+        """Make the velocity field divergence-free (error below max_divergence_error / dt)."""
+        return self._solve(v, dt, self.kappa_divergence, density=False)
+
+    def solve_density(self, v, dt: float) -> int:
+        """Make the predicted density equal to the rest density (error below max_error)."""
+        return self._solve(v, dt, self.kappa_density, density=True)
+
+    def _solve(self, v, dt, kappa_total, density: bool) -> int:
+        sim = self.sim
+        nbr, count = sim.nbr, sim.count
+        args = (nbr, count, self.grad, self.wall_grad)
+        n = v.shape[0]
+        if n == 0:
+            return 0
+        # A particle with under half the neighbours of one inside the fluid (spray, thin
+        # sheets) has a near-singular alpha; the divergence solver leaves it alone, like
+        # SPlisHSPlasH's rule (20 neighbours in 3D, 7 in 2D; here half of the lattice's 27
+        # and 9).
+        deficient = None if density else count < self.full_neighbourhood / 2
+        if deficient is not None:
+            kappa_total[deficient] = 0.0
+        if kappa_total.any():  # warm start with the last step's pressure
+            apply_kappa(v, *args, kappa_total, dt)
+        step = np.empty(n, np.float32)
+        source = np.empty(n, np.float32)
+        # kappa = error * alpha / dt^2 (density) or rate * alpha / dt (divergence)
+        scale = 1.0 / (dt * dt) if density else 1.0 / dt
+        s = self.settings
+        tolerance = s.max_error if density else s.max_divergence_error
+        iterations = 0
+        while True:
+            velocity_divergence(v, *args, source)
+            if density:  # predicted compression rho*/rho0 - 1
+                source = self.rho_ratio - 1.0 + dt * source
+                error = float(np.maximum(source, 0.0).mean())
+            else:  # compression rate, as a density error per step
+                source[deficient] = 0.0
+                error = float(np.maximum(source, 0.0).mean()) * dt
+            if (error <= tolerance and iterations >= MIN_ITERATIONS) or (
+                iterations >= s.max_iterations
+            ):
+                break
+            kappa_update(
+                source.astype(np.float32, copy=False), self.alpha, scale, step, kappa_total
+            )
+            apply_kappa(v, *args, step, dt)
+            iterations += 1
+        if density:
+            self.density_error = error
+        else:
+            self.divergence_error = error
+        return iterations

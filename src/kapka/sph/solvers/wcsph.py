@@ -1,0 +1,103 @@
+"""Weakly compressible SPH (Becker & Teschner 2007; Koschier et al. 2019, Sec. 4).
+
+Two passes a step, both over the neighbour lists:
+
+1. density by summation (kapka.sph.density), then the equation of state
+   p_i = k (rho_i / rho0 - 1) (Desbrun & Cani 1996) or p_i = k ((rho_i / rho0)^gamma - 1)
+   (Tait, Becker & Teschner 2007 Eq. 7), clamped at zero so a free surface does not pull
+   particles together;
+2. accelerations (kapka.sph.forces): the symmetric pressure gradient, the boundary's push and
+   friction, Monaghan 2005 viscosity, Becker & Teschner 2007 cohesion and gravity;
+
+then the acoustic CFL step and symplectic Euler. The stiffness k and the EOS are the fluid's
+(``fluid.stiffness``, ``fluid.eos``): WCSPH has no settings of its own.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from numba import njit, prange
+
+from ..density import density_at
+from ..forces import accelerations
+from ..material import Material
+from ..time_step import symplectic_euler
+from .base import Solver
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def pressure_from_density(rho, mat):
+    """The equation of state, clamped at zero."""
+    ratio = rho / mat.rest_density
+    if mat.exponent == 1.0:
+        p = mat.stiffness * (ratio - 1.0)
+    else:
+        p = mat.stiffness * (ratio**mat.exponent - 1.0)
+    return max(p, 0.0)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def density_and_pressure(x, nbr, count, wall_sum, mat, rho, p):
+    """Summation density (fluid and wall) and EOS pressure of every fluid particle."""
+    inv_h = 1.0 / mat.h
+    for i in prange(x.shape[0]):
+        density = density_at(
+            i, x, nbr, count, wall_sum, mat.mass, mat.rest_density, inv_h, mat.sigma
+        )
+        rho[i] = density
+        p[i] = pressure_from_density(density, mat)
+
+
+def sound_speed(fluid) -> float:
+    """The EOS's speed of sound sqrt(k gamma / rho0) (gamma = 1 for the linear EOS)."""
+    exponent = fluid.tait_exponent if fluid.eos == "tait" else 1.0
+    return math.sqrt(fluid.stiffness * exponent / fluid.rest_density)
+
+
+class WCSPH(Solver):
+    """The seed's solver: state equation pressure, small acoustic time steps."""
+
+    name = "wcsph"
+    title = "Becker & Teschner 2007"
+
+    def __init__(self, sim, settings=None):
+        super().__init__(sim, settings)
+        self.sound_speed = sound_speed(sim.scene.fluid)
+
+    def initial_density(self, mat: Material) -> None:
+        self._density_and_pressure(mat)
+
+    def _density_and_pressure(self, mat: Material) -> None:
+        sim = self.sim
+        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
+        sim.boundary.volume_sums(sim.x, wall_sum)
+        density_and_pressure(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho, sim.p)
+
+    def step(self, mat: Material, max_dt: float | None) -> float:
+        sim = self.sim
+        t = time.perf_counter()
+        self._density_and_pressure(mat)
+        t = sim.phase("density", t)
+        self.density_error = sim.check_density()
+        wall = self.buffer("wall_force", (sim.particle_count, 3))
+        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, True, wall)
+        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, sim.a)
+        t = sim.phase("forces", t)
+        dt = sim.time_step(self.sound_speed, max_dt)
+        symplectic_euler(sim.x, sim.v, sim.a, dt)
+        sim.phase("integrate", t)
+        return dt
+
+    def speed_limit(self) -> tuple[float, str]:
+        """Ten times the speed of sound: no sound WCSPH flow comes near it."""
+        return 10.0 * self.sound_speed, (f"ten times the speed of sound {self.sound_speed:.3g} m/s")
+
+    def likely_cause(self, trouble: str) -> str:
+        if trouble == "compression":
+            return (
+                f"fluid.stiffness = {self.sim.scene.fluid.stiffness:g} Pa is too low for this "
+                "flow; try k >= rho0 (10 v_max)^2"
+            )
+        return "fluid.stiffness is too low or the time step too large"

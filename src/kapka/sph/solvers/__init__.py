@@ -4,9 +4,11 @@ solver is adding its module and one entry here."""
 
 from .base import Solver
 from .dfsph import DFSPH
+from .iisph import IISPH
 from .wcsph import WCSPH
 
 SOLVERS: dict[str, type[Solver]] = {
     "wcsph": WCSPH,
     "dfsph": DFSPH,
+    "iisph": IISPH,
 }

@@ -1,0 +1,192 @@
+"""Implicit incompressible SPH (Ihmsen, Cornelis, Solenthaler, Horvath and Teschner 2014,
+"Implicit incompressible SPH", IEEE TVCG 20(3); in the form of Koschier et al. 2019, Sec. 5.2).
+
+Each step, in the paper's three procedures:
+
+1. predict advection: densities rho_i by summation, the stored pair gradients V_j grad W_ij
+   and the factor alpha_i (kapka.sph.solvers.pressure_terms), the non-pressure forces, the
+   CFL step and the advected velocity v*_i = v_i + dt a_i, whose predicted density is
+   rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij + v*_i . sum_b V_b
+   grad W_ib);
+2. pressure solve: the pressure Poisson equation (A p)_i = 1 - rho*_i / rho0 with
+   (A p)_i = dt^2 (sum_j V_j (a^p_i - a^p_j) . grad W_ij + a^p_i . sum_b V_b grad W_ib) and the
+   pressure acceleration
+   a^p_i = -rho0 (sum_j V_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij
+                  + sum_b V_b p_i / rho_i^2 grad W_ib)      (the walls by Akinci et al. 2012),
+   by relaxed Jacobi iterations p_i <- max(p_i + omega (s_i - (A p)_i) / a_ii, 0) with
+   omega = 0.5 (Sec. 3.2) and the diagonal a_ii = -dt^2 rho0 / (rho_i^2 alpha_i), until the
+   average predicted compression falls below ``iisph.max_error`` (at least two iterations, as
+   the paper's loop), at most ``iisph.max_iterations``; warm start p_i = p_i(t - dt) / 2
+   (Sec. 3.3);
+3. integration: v = v* + dt a^p, x += dt v.
+
+Unlike DFSPH's kappa, p is a pressure (Pa): the fluid's pressure field is the solution itself.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from ..density import summation_density
+from ..fields import Field
+from ..forces import accelerations
+from ..material import Material
+from ..setting import setting
+from .base import Solver
+from .pressure_terms import apply_kappa, density_factor_and_gradients, velocity_divergence
+
+RELAXATION = 0.5  # omega of the relaxed Jacobi iteration (Ihmsen et al. 2014, Sec. 3.2)
+MIN_ITERATIONS = 2  # the paper's loop runs while the error is too large or l < 2
+WARM_START = 0.5  # p^0 = 0.5 p(t - dt) (Sec. 3.3)
+
+
+@dataclass
+class IISPHSettings:
+    """Tolerance and iteration bounds of the implicit pressure solver (Ihmsen et al. 2014)."""
+
+    max_error: float = setting(
+        1e-3,
+        "",
+        "average predicted density error to reach (1e-3 = 0.1%, the paper's choice)",
+        low=0.0,
+        low_open=True,
+    )
+    max_iterations: int = setting(100, "", "pressure solver iterations at most per step", low=2)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def pressure_update(p, compression, rho_ratio, alpha, scale, rest_density):
+    """p_i <- max(p_i + omega e_i rho_i^2 alpha_i / (rho0 dt^2), 0) with e_i the predicted
+    compression rho_i/rho0 - 1 after the current pressure: the relaxed Jacobi step
+    p_i + omega (s_i - (A p)_i) / a_ii of the module docstring (scale = 1 / dt^2)."""
+    for i in prange(p.shape[0]):
+        rho = rho_ratio[i] * rest_density
+        step = RELAXATION * compression[i] * rho * rho * alpha[i] * scale / rest_density
+        p[i] = max(p[i] + step, 0.0)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def pressure_over_density_squared(p, rho_ratio, rest_density, out):
+    """out_i = rho0 p_i / rho_i^2: the kappa of kapka.sph.solvers.pressure_terms.apply_kappa
+    whose gradient is the pressure acceleration."""
+    for i in prange(p.shape[0]):
+        rho = rho_ratio[i] * rest_density
+        out[i] = rest_density * p[i] / (rho * rho)
+
+
+class IISPH(Solver):
+    """Implicit incompressible SPH: one pressure Poisson solve per step."""
+
+    name = "iisph"
+    title = "Ihmsen et al. 2014"
+    Settings = IISPHSettings
+    frame_fields = (Field("iterations", "float64", 1, "", "pressure solver iterations per step"),)
+    carried = ("pressure",)
+
+    def __init__(self, sim, settings: IISPHSettings):
+        super().__init__(sim, settings)
+        self.volume = sim.material.mass / sim.material.rest_density
+        self.pressure = np.zeros(0, np.float32)  # p of the last step, for the warm start
+        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
+
+    @classmethod
+    def tolerance(cls, settings: IISPHSettings) -> float:
+        return settings.max_error
+
+    def likely_cause(self, trouble: str) -> str:
+        return (
+            "the time step is too large for the solver (lower simulation.cfl) or "
+            "iisph.max_iterations too small"
+        )
+
+    def initial_density(self, mat: Material) -> None:
+        sim = self.sim
+        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
+        sim.boundary.volume_sums(sim.x, wall_sum)
+        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
+        sim.p[:] = 0.0
+
+    def step(self, mat: Material, max_dt: float | None) -> float:
+        sim = self.sim
+        n = sim.particle_count
+        t = time.perf_counter()
+        rho_ratio, alpha = self._prepare(n)
+        sim.rho[:] = rho_ratio * mat.rest_density
+        t = sim.phase("density", t)
+        sim.check_density()
+        wall = self.buffer("wall_force", (n, 3))
+        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
+        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+        t = sim.phase("forces", t)
+        dt = sim.time_step(0.0, max_dt)
+        sim.v += dt * sim.a
+        iterations, pressure_acceleration = self._solve(n, rho_ratio, alpha, dt, mat)
+        sim.v += dt * pressure_acceleration
+        sim.p[:] = self.pressure
+        t = sim.phase("pressure solve", t)
+        sim.x += dt * sim.v
+        sim.phase("integrate", t)
+        self.diagnostics["iterations"] = iterations
+        return dt
+
+    def _prepare(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """rho_i / rho0, alpha_i and the stored gradients of this step's positions."""
+        sim = self.sim
+        if self.pressure.shape[0] != n:
+            self.pressure = np.zeros(n, np.float32)
+        capacity = sim.nbr.shape[1]
+        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
+            self.grad = np.empty((n, capacity, 3), np.float32)
+        rho_ratio = self.buffer("rho_ratio", (n,), np.float32)
+        alpha = self.buffer("alpha", (n,), np.float32)
+        wall_grad = self.buffer("wall_grad", (n, 3), np.float32)
+        wall_sum = self.buffer("wall_sum", (n,))
+        wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
+        sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
+        density_factor_and_gradients(
+            sim.x,
+            sim.nbr,
+            sim.count,
+            wall_sum,
+            wall_grad_sum,
+            self.volume,
+            1.0 / sim.h,
+            sim.material.sigma,
+            rho_ratio,
+            alpha,
+            self.grad,
+            wall_grad,
+        )
+        return rho_ratio, alpha
+
+    def _solve(self, n, rho_ratio, alpha, dt, mat) -> tuple[int, np.ndarray]:
+        """The relaxed Jacobi iterations; returns them and the final pressure acceleration."""
+        sim, s = self.sim, self.settings
+        args = (sim.nbr, sim.count, self.grad, self.buffer("wall_grad", (n, 3), np.float32))
+        divergence = self.buffer("divergence", (n,), np.float32)
+        velocity_divergence(sim.v, *args, divergence)
+        advected = rho_ratio - 1.0 + dt * divergence  # rho*/rho0 - 1 without pressure
+        p = self.pressure
+        p *= WARM_START
+        kappa = self.buffer("kappa", (n,), np.float32)
+        acceleration = self.buffer("pressure_acceleration", (n, 3), np.float32)
+        iterations = 0
+        while True:
+            pressure_over_density_squared(p, rho_ratio, mat.rest_density, kappa)
+            acceleration[:] = 0.0
+            apply_kappa(acceleration, *args, kappa, 1.0)  # a^p = -(gradient of kappa)
+            velocity_divergence(acceleration, *args, divergence)
+            compression = advected + dt * dt * divergence  # rho/rho0 - 1 with this pressure
+            error = float(np.maximum(compression, 0.0).mean()) if n else 0.0
+            if (error <= s.max_error and iterations >= MIN_ITERATIONS) or (
+                iterations >= s.max_iterations
+            ):
+                break
+            pressure_update(p, compression, rho_ratio, alpha, 1.0 / (dt * dt), mat.rest_density)
+            iterations += 1
+        self.density_error = error
+        return iterations, acceleration

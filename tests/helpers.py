@@ -1,7 +1,10 @@
-"""What several test modules share: running the command line and checking its errors."""
+"""What several test modules share: running the command line, checking its errors, a
+compressed block of fluid for the solvers."""
 
 import subprocess
 import sys
+
+import kapka
 
 
 def kapka_cli(*args, cwd=None):
@@ -20,3 +23,22 @@ def assert_one_line_error(result, *fragments):
     assert "Traceback" not in result.stderr + result.stdout
     for fragment in fragments:
         assert fragment in lines[0]
+
+
+def compressed_blob(dimension, solver="wcsph"):
+    """A compressed, jittered block of fluid floating in a closed box without gravity."""
+    lo, hi = [0.3] * dimension, [0.5] * dimension
+    return kapka.load_scene(
+        "cube",
+        {
+            "dimension": dimension,
+            "gravity": 0.0,
+            "container.min": [0.0] * dimension,
+            "container.max": [0.8] * dimension,
+            "blocks": [{"min": lo, "max": hi, "velocity": [0.3] + [0.0] * (dimension - 1)}],
+            "fluid.spacing": 0.0195,  # denser than the 0.02 lattice: positive pressure inside
+            "fluid.surface_tension": 0.1,
+            "simulation.duration": 0.02,
+            "simulation.solver": solver,
+        },
+    )

@@ -76,6 +76,10 @@ def test_usd_stage_holds_every_frame_time_sampled(tmp_path, cube_nk):
         np.testing.assert_array_equal(velocity, frame.velocity)
         np.testing.assert_allclose(widths, 0.02)  # the particles' spacing, 2 r
         assert list(points.GetIdsAttr().Get(code)) == list(frame.ids)
+        primvars = UsdGeom.PrimvarsAPI(points)
+        for name in ("density", "pressure"):
+            values = np.array(primvars.GetPrimvar(name).Get(code), np.float32)
+            np.testing.assert_array_equal(values, frame.particles[name])
 
 
 def test_usd_frame_selection_keeps_the_recording_time_codes(tmp_path, cube_nk):
@@ -92,7 +96,7 @@ def test_usd_frame_selection_keeps_the_recording_time_codes(tmp_path, cube_nk):
     assert out.read_text().startswith("#usda")  # .usda is the text form
 
 
-def test_ply_sequence_has_position_velocity_and_density(tmp_path, cube_nk):
+def test_ply_sequence_has_position_velocity_density_and_pressure(tmp_path, cube_nk):
     _, frames = recorded(cube_nk)
     run = kapka_cli("export", str(cube_nk), "--format", "ply", "--quiet", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
@@ -106,6 +110,7 @@ def test_ply_sequence_has_position_velocity_and_density(tmp_path, cube_nk):
         np.testing.assert_array_equal(position, frame.position)
         np.testing.assert_array_equal(velocity, frame.velocity)
         np.testing.assert_array_equal(vertex["density"], frame.density)
+        np.testing.assert_array_equal(vertex["pressure"], frame.pressure)
         np.testing.assert_array_equal(vertex["id"], frame.ids)
 
 
@@ -133,6 +138,7 @@ def test_vtk_series_opens_with_times_and_point_data(tmp_path, cube_nk):
             vtk_to_numpy(data.GetArray("speed")), np.linalg.norm(frame.velocity, axis=1), rtol=1e-6
         )
         np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("density")), frame.density)
+        np.testing.assert_array_equal(vtk_to_numpy(data.GetArray("pressure")), frame.pressure)
 
 
 def test_2d_recordings_export_at_z_zero(tmp_path, flat_nk):

@@ -1,11 +1,11 @@
 """IISPH (Ihmsen et al. 2014): the pressure system's diagonal, its solve, its pressures."""
 
 import numpy as np
+from helpers import compressed_blob
 
 import kapka
 from kapka.sph.solvers.iisph import pressure_over_density_squared
 from kapka.sph.solvers.pressure_terms import apply_kappa, velocity_divergence
-from tests.test_momentum import compressed_blob
 
 
 def test_diagonal_of_the_pressure_system_is_minus_dt2_rho0_over_rho2_alpha():

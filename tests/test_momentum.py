@@ -3,30 +3,12 @@ for every registered solver."""
 
 import numpy as np
 import pytest
+from helpers import compressed_blob
 
 import kapka
 from kapka.sph.forces import accelerations
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.wcsph import density_and_pressure
-
-
-def compressed_blob(dimension, solver="wcsph"):
-    """A compressed, jittered block of fluid floating in a closed box without gravity."""
-    lo, hi = [0.3] * dimension, [0.5] * dimension
-    return kapka.load_scene(
-        "cube",
-        {
-            "dimension": dimension,
-            "gravity": 0.0,
-            "container.min": [0.0] * dimension,
-            "container.max": [0.8] * dimension,
-            "blocks": [{"min": lo, "max": hi, "velocity": [0.3] + [0.0] * (dimension - 1)}],
-            "fluid.spacing": 0.0195,  # denser than the 0.02 lattice: positive pressure inside
-            "fluid.surface_tension": 0.1,
-            "simulation.duration": 0.02,
-            "simulation.solver": solver,
-        },
-    )
 
 
 @pytest.mark.parametrize("dimension", [2, 3])

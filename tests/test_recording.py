@@ -9,6 +9,7 @@ import time
 import h5py
 import numpy as np
 import pytest
+from conftest import TINY
 from helpers import assert_one_line_error, kapka_cli
 
 import kapka
@@ -28,7 +29,9 @@ def test_round_trip_matches_the_frames_simulated(tmp_path, tiny_cube):
             np.testing.assert_array_equal(frame.position, original.position)
             np.testing.assert_array_equal(frame.velocity, original.velocity)
             np.testing.assert_array_equal(frame.density, original.density)
+            np.testing.assert_array_equal(frame.pressure, original.pressure)
             np.testing.assert_array_equal(frame.ids, np.arange(216))
+            assert frame.values == pytest.approx(original.values)
         assert rec.scene == tiny_cube
         assert rec.frame_table("step")[-1] == stats.steps
         assert np.all(np.diff(rec.frame_table("wall_time")) >= 0)
@@ -38,6 +41,67 @@ def test_round_trip_matches_the_frames_simulated(tmp_path, tiny_cube):
         )
         assert info.summary["steps"] == stats.steps
         assert rec.boundary.shape[1] == 3 and len(rec.boundary) > 0
+        assert rec.particle_fields == ["id", "position", "velocity", "density", "pressure"]
+        assert "iterations" not in rec.frame_columns  # WCSPH iterates nothing
+
+
+@pytest.mark.parametrize(("solver", "columns"), [("dfsph", 2), ("iisph", 1)])
+def test_solvers_record_their_own_frame_columns(tmp_path, tiny_cube, solver, columns):
+    scene = kapka.load_scene("cube", {**TINY, "simulation.solver": solver})
+    kapka.simulate(scene, tmp_path / "run.nk")
+    with kapka.Recording.open(tmp_path / "run.nk") as rec:
+        extra = [c for c in rec.frame_columns if c.endswith("iterations")]
+        assert len(extra) == columns
+        assert rec.frame_table("iterations")[1:].min() >= 2  # at least two per step
+        assert set(rec.frame(-1).values) == {"density_error", *extra}
+        assert rec.frame(-1).pressure.shape == (216,)  # falling freely: pressure 0
+        with pytest.raises(RecordingError, match="no frame column 'nothing'"):
+            rec.frame_table("nothing")
+
+
+def test_version_1_recordings_still_open(tmp_path, tiny_cube):
+    """A file in the first layout (no pressure; iterations columns always) reads and exports."""
+    path = tmp_path / "old.nk"
+    n, d = 5, 3
+    with h5py.File(path, "w", libver="latest") as f:
+        f.attrs.update(
+            {
+                "format": "kapka recording",
+                "format_version": 1,
+                "kapka_version": "0.1.0",
+                "created": "2026-01-01T00:00:00",
+                "scene_name": tiny_cube.name,
+                "scene_toml": tiny_cube.to_toml(),
+                "dimension": d,
+                "particle_radius": tiny_cube.fluid.particle_radius,
+                "output_rate": tiny_cube.simulation.output_rate,
+                "rest_density": 1000.0,
+            }
+        )
+        f["status"] = np.array([b"completed"], "S16")
+        f["message"] = np.array([b""], "S1024")
+        f["summary"] = np.zeros(5)
+        for name in ("time", "wall_time", "iterations", "divergence_iterations", "density_error"):
+            f[f"frames/{name}"] = np.array([0.0])
+        for name in ("step", "offset", "particles_lost"):
+            f[f"frames/{name}"] = np.array([0])
+        f["frames/count"] = np.array([n])
+        f["particles/id"] = np.arange(n, dtype=np.int32)
+        f["particles/position"] = np.ones((n, d), np.float32)
+        f["particles/velocity"] = np.zeros((n, d), np.float32)
+        f["particles/density"] = np.full(n, 1000.0, np.float32)
+        f["boundary/position"] = np.zeros((0, d), np.float32)
+    with kapka.Recording.open(path) as rec:
+        frame = rec.frame(0)
+        assert rec.particle_fields == ["id", "position", "velocity", "density"]
+        np.testing.assert_array_equal(frame.density, 1000.0)
+        assert frame.values == {
+            "iterations": 0.0,
+            "divergence_iterations": 0.0,
+            "density_error": 0.0,
+        }
+    run = kapka_cli("export", str(path), "--format", "ply", "-o", str(tmp_path / "ply"), "--quiet")
+    assert run.returncode == 0, run.stderr
 
 
 def test_readers_follow_a_file_being_written(tmp_path, tiny_cube):

@@ -144,19 +144,25 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_export_parsers(sub) -> None:
     frames_help = "frames START:STOP:STEP of the recording (Python slice rules) or N; default all"
+    from .export import EXPORTERS, SURFACE_FORMATS
+    from .export.options import SurfaceOptions, View
+
+    formats = "; ".join(f"{name}: {e.description}" for name, e in EXPORTERS.items())
     export = sub.add_parser(
         "export",
         help="write a recording as USD, PLY or VTK for Blender, Houdini, ParaView",
-        description="Write the particles of a recording as one animated USD stage (usd), "
-        "a binary PLY file per frame (ply) or a ParaView time series (vtk: .pvd + .vtp).",
+        description=f"Write the particles of a recording ({formats}).",
     )
     export.add_argument("file", help="an .nk recording")
-    export.add_argument("--format", required=True, choices=("usd", "ply", "vtk"))
+    export.add_argument("--format", required=True, choices=tuple(EXPORTERS))
     export.add_argument(
         "-o",
         "--output",
-        help="usd: the .usdc/.usda file (default FILE.usdc); ply, vtk: a folder "
-        "(default FILE_ply/, FILE_vtk/)",
+        help="the file or folder ("
+        + ", ".join(
+            f"{name}: default {e.output.format(stem='FILE')}" for name, e in EXPORTERS.items()
+        )
+        + ")",
     )
 
     surface = sub.add_parser(
@@ -168,7 +174,7 @@ def _add_export_parsers(sub) -> None:
         "particle radii.",
     )
     surface.add_argument("file", help="an .nk recording (3D)")
-    surface.add_argument("--format", default="usd", choices=("usd", "ply", "obj"))
+    surface.add_argument("--format", default=SURFACE_FORMATS[0], choices=SURFACE_FORMATS)
     surface.add_argument(
         "-o",
         "--output",
@@ -180,7 +186,7 @@ def _add_export_parsers(sub) -> None:
         action="store_true",
         help="also write the particles (in the USD stage, or as PLY files in the folder)",
     )
-    _add_surface_options(surface)
+    _add_options(surface, SurfaceOptions, "surface reconstruction (lengths in particle radii)")
 
     render = sub.add_parser(
         "render",
@@ -194,33 +200,14 @@ def _add_export_parsers(sub) -> None:
         "-o", "--output", help="movie (.mp4, .mov, .mkv; default FILE.mp4) or .png with --frame"
     )
     render.add_argument("--frame", type=int, help="render only this frame, to a PNG picture")
-    render.add_argument("--width", type=int, default=1280, help="pixels (default 1280)")
-    render.add_argument("--height", type=int, default=720, help="pixels (default 720)")
     render.add_argument(
         "--fps", type=float, help="movie frame rate (default: real time, the recording's rate)"
     )
     render.add_argument(
-        "--azimuth", type=float, default=30.0, help="camera degrees about the vertical (30)"
-    )
-    render.add_argument(
-        "--elevation", type=float, default=20.0, help="camera degrees above horizontal (20)"
-    )
-    render.add_argument("--zoom", type=float, default=1.0, help="> 1 comes closer (default 1)")
-    render.add_argument(
-        "--colour",
-        "--color",
-        dest="colour",
-        default="speed",
-        choices=("speed", "density", "none"),
-        help="colour the particles by (default speed)",
-    )
-    render.add_argument(
         "--range", metavar="LOW:HIGH", help="colour range (default: 0 to the free-fall speed)"
     )
-    render.add_argument(
-        "--surface", action="store_true", help="render the reconstructed surface mesh instead"
-    )
-    _add_surface_options(render)
+    _add_options(render, View, "picture", flags={"colour_by": ("--colour", "--color")})
+    _add_options(render, SurfaceOptions, "surface reconstruction (lengths in particle radii)")
 
     for p in (export, surface, render):
         p.add_argument("--frames", metavar="START:STOP:STEP", help=frames_help)
@@ -228,21 +215,37 @@ def _add_export_parsers(sub) -> None:
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _add_surface_options(parser) -> None:
-    group = parser.add_argument_group("surface reconstruction (lengths in particle radii)")
-    group.add_argument("--cube-size", type=float, default=0.75, help="marching cubes cell (0.75)")
-    group.add_argument(
-        "--smoothing-length", type=float, default=2.0, help="kernel support / 2 (2.0 = kapka's h)"
-    )
-    group.add_argument(
-        "--iso", type=float, default=0.6, help="iso-surface, fraction of rest density (0.6)"
-    )
-    group.add_argument(
-        "--smoothing-iterations", type=int, default=25, help="mesh smoothing iterations (25)"
-    )
-    group.add_argument(
-        "--decimate", action="store_true", help="barnacle decimation and clean-up: fewer triangles"
-    )
+def _add_options(parser, cls, title: str, flags: dict | None = None) -> None:
+    """One option per declared field of the dataclass ``cls`` (kapka.sph.setting), with its
+    default, choices and description: --cube-size for cube_size, a switch for a bool."""
+    import dataclasses
+
+    group = parser.add_argument_group(title)
+    for field in dataclasses.fields(cls):
+        if "doc" not in field.metadata:
+            continue
+        meta, default = field.metadata, field.default
+        names = (flags or {}).get(field.name, (f"--{field.name.replace('_', '-')}",))
+        unit = f" {meta['unit']}" if meta["unit"] else ""
+        if isinstance(default, bool):
+            group.add_argument(*names, dest=field.name, action="store_true", help=meta["doc"])
+            continue
+        group.add_argument(
+            *names,
+            dest=field.name,
+            type=type(default),
+            default=default,
+            choices=meta["choices"] or None,
+            help=f"{meta['doc']} (default {default}{unit})",
+        )
+
+
+def _options(args, cls):
+    """The dataclass ``cls`` with the values of its generated options."""
+    import dataclasses
+
+    names = [f.name for f in dataclasses.fields(cls) if hasattr(args, f.name)]
+    return cls(**{name: getattr(args, name) for name in names})
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -539,34 +542,22 @@ def cmd_repair(args) -> int:
 
 
 def cmd_probes(args) -> int:
+    from .export.frames import ExportError
+    from .export.probes import format_table, probe_table, write_csv
     from .recording import Recording, RecordingError
 
     try:
         with Recording.open(args.file) as rec:
-            names = rec.probe_names
-            kinds = rec.scene.probes
-            times, values = rec.probe_table()
-    except RecordingError as exc:
+            header, rows = probe_table(rec)
+        if args.csv:
+            write_csv(Path(args.csv), header, rows)
+            print(f"{len(rows)} frames x {len(header) - 1} probes written to {args.csv}")
+            return 0
+    except (RecordingError, ExportError) as exc:
         raise UserError(str(exc)) from None
-    if not names:
-        raise UserError(f"{args.file}: the scene has no probes (declare [[probes]] in it)")
-    units = ["Pa" if p.kind == "pressure" else "m" for p in kinds]
-    header = ["time [s]"] + [f"{n} [{u}]" for n, u in zip(names, units, strict=True)]
-    rows = [[f"{t:.6g}"] + [f"{v:.6g}" for v in row] for t, row in zip(times, values, strict=True)]
-    if args.csv:
-        try:
-            with open(args.csv, "w") as out:
-                out.write(",".join(header) + "\n")
-                out.writelines(",".join(r) + "\n" for r in rows)
-        except OSError as exc:
-            raise UserError(f"{args.csv}: cannot write: {exc}") from None
-        print(f"{len(rows)} frames x {len(names)} probes written to {args.csv}")
-        return 0
-    widths = [
-        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)
-    ]
-    for line in [header, *rows]:
-        print("  ".join(v.rjust(w) for v, w in zip(line, widths, strict=True)))
+    except OSError as exc:
+        raise UserError(f"{args.csv}: cannot write: {exc}") from None
+    print(format_table(header, rows))
     return 0
 
 
@@ -730,18 +721,6 @@ def _run_export(label: str, args, work):
         raise UserError(f"cannot write: {exc}") from None
 
 
-def _surface_options(args):
-    from .export.surface import SurfaceOptions
-
-    return SurfaceOptions(
-        cube_size=args.cube_size,
-        smoothing_length=args.smoothing_length,
-        iso=args.iso,
-        smoothing_iterations=args.smoothing_iterations,
-        decimate=args.decimate,
-    )
-
-
 def _done(what: str, out: Path, frames: int, seconds: float) -> int:
     count = f"{frames} frame" + ("s" if frames != 1 else "")
     print(f"{what}: {count} in {seconds:.1f} s -> {out}")
@@ -750,24 +729,14 @@ def _done(what: str, out: Path, frames: int, seconds: float) -> int:
 
 def cmd_export(args) -> int:
     _require_export()
-    from .export import usd, vtk_xml
-    from .export.ply import export_ply
+    from .export import EXPORTERS
 
+    exporter = EXPORTERS[args.format]
     source = Path(args.file)
-    default = {
-        "usd": source.with_suffix(".usdc"),
-        "ply": source.with_name(f"{source.stem}_ply"),
-        "vtk": source.with_name(f"{source.stem}_vtk"),
-    }[args.format]
-    out = Path(args.output) if args.output else default
+    out = Path(args.output) if args.output else exporter.default_output(source)
 
     def work(rec, frames, bar):
-        common = {"force": args.force, "on_frame": bar}
-        if args.format == "usd":
-            return usd.export_usd(rec, out, frames, **common)
-        if args.format == "ply":
-            return export_ply(rec, out, frames, stem=source.stem, **common)
-        return vtk_xml.export_vtk(rec, out, frames, stem=source.stem, **common)
+        return exporter.load()(rec, out, frames, force=args.force, on_frame=bar)
 
     written, frames, seconds = _run_export(f"export {args.format}", args, work)
     return _done(f"exported {args.format}", written, frames, seconds)
@@ -776,6 +745,7 @@ def cmd_export(args) -> int:
 def cmd_surface(args) -> int:
     _require_export()
     from .export import surface
+    from .export.options import SurfaceOptions
 
     source = Path(args.file)
     stem = f"{source.stem}_surface"
@@ -793,7 +763,7 @@ def cmd_surface(args) -> int:
             frames,
             format=args.format,
             stem=stem,
-            options=_surface_options(args),
+            options=_options(args, SurfaceOptions),
             with_particles=args.with_particles,
             force=args.force,
             on_frame=bar,
@@ -805,7 +775,10 @@ def cmd_surface(args) -> int:
 
 def cmd_render(args) -> int:
     _require_export()
+    import dataclasses
+
     from .export import render
+    from .export.options import SurfaceOptions, View
 
     source = Path(args.file)
     value_range = None
@@ -815,17 +788,8 @@ def cmd_render(args) -> int:
         except ValueError:
             raise UserError(f"--range {args.range!r}: expected LOW:HIGH, e.g. 0:3") from None
         value_range = (low, high)
-    view = render.View(
-        width=args.width,
-        height=args.height,
-        azimuth=args.azimuth,
-        elevation=args.elevation,
-        zoom=args.zoom,
-        colour_by=args.colour,
-        value_range=value_range,
-        surface=args.surface,
-    )
-    options = _surface_options(args)
+    view = dataclasses.replace(_options(args, View), value_range=value_range)
+    options = _options(args, SurfaceOptions)
     if args.frame is not None:
         if args.frames:
             raise UserError("give either --frame (one picture) or --frames (a movie)")

@@ -76,11 +76,13 @@ def export_ply(
     folder: Path,
     frames: range,
     *,
-    stem: str,
+    stem: str | None = None,
     force: bool = False,
     on_frame: OnFrame | None = None,
 ) -> Path:
-    """One ``stem_NNNN.ply`` of particles per selected frame in ``folder``; returns it."""
+    """One ``stem_NNNN.ply`` of particles per selected frame in ``folder`` (stem: the
+    recording's name by default); returns the folder."""
+    stem = stem or recording.path.stem
     prepare_folder(folder, stem, (".ply",), force)
     names = sequence_names(stem, frames, ".ply")
     for done, index in enumerate(frames, 1):

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,8 @@ from .frames import (
     particle_diameter,
     read_particles,
 )
-from .surface import SurfaceOptions, reconstruct
+from .options import SurfaceOptions, View
+from .surface import reconstruct
 from .vtk_xml import mesh_polydata, particle_polydata
 
 if not os.environ.get("DISPLAY"):  # no X server: straight to EGL, without VTK's X warning
@@ -60,33 +60,6 @@ MAX_REAL_TIME_FPS = 60.0
 VIEW_ANGLE = 30.0  # degrees, vertical field of view
 FILL = 0.9  # the container fills this fraction of the picture's width or height
 TOP = 0.14  # the band at the top kept for the caption and the colour legend
-
-
-@dataclass
-class View:
-    """What the picture shows and how."""
-
-    width: int = 1280
-    height: int = 720
-    azimuth: float = 30.0
-    elevation: float = 20.0
-    zoom: float = 1.0
-    colour_by: str = "speed"  # speed, density or none
-    value_range: tuple[float, float] | None = None  # colour range; None picks one
-    surface: bool = False
-
-    def check(self) -> None:
-        if not (16 <= self.width <= 7680 and 16 <= self.height <= 4320):
-            raise ExportError(
-                f"picture size {self.width}x{self.height}: width 16 to 7680, height 16 to 4320"
-            )
-        if self.colour_by not in (*UNITS, "none"):
-            raise ExportError(f"--colour {self.colour_by}: choose speed, density or none")
-        if not self.zoom > 0:
-            raise ExportError(f"--zoom {self.zoom}: must be positive")
-        if self.value_range and not self.value_range[1] > self.value_range[0]:
-            low, high = self.value_range
-            raise ExportError(f"--range {low:g}:{high:g}: HIGH must exceed LOW")
 
 
 class Renderer:

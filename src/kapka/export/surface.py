@@ -16,6 +16,7 @@ import numpy as np
 
 from ..files import atomic_output
 from ..recording import Recording
+from . import SURFACE_FORMATS
 from .frames import (
     ExportError,
     OnFrame,
@@ -26,33 +27,9 @@ from .frames import (
     sequence_names,
 )
 from .obj import write_obj
+from .options import SurfaceOptions
 from .ply import mesh_properties, particle_properties, write_ply
 from .usd import UsdStage, add_mesh, add_particles, check_suffix
-
-FORMATS = ("usd", "ply", "obj")
-
-
-@dataclass
-class SurfaceOptions:
-    """Reconstruction settings; lengths in particle radii (half the particle spacing)."""
-
-    cube_size: float = 0.75  # marching cubes cell edge
-    smoothing_length: float = 2.0  # SPH kernel support / 2
-    iso: float = 0.6  # iso-surface of the interpolated density / rest density
-    smoothing_iterations: int = 25  # weighted Laplacian smoothing of the vertices
-    normal_smoothing_iterations: int = 10
-    decimate: bool = False  # barnacle decimation and mesh clean-up: fewer, better triangles
-
-    def check(self) -> None:
-        for name, value, low in (
-            ("cube size", self.cube_size, 0.05),
-            ("smoothing length", self.smoothing_length, 0.5),
-            ("iso", self.iso, 0.01),
-        ):
-            if not value >= low:
-                raise ExportError(f"surface {name} must be at least {low} (got {value})")
-        if self.smoothing_iterations < 0 or self.normal_smoothing_iterations < 0:
-            raise ExportError("smoothing iterations must be 0 or more")
 
 
 @dataclass
@@ -127,8 +104,8 @@ def export_surface(
     """Surface meshes of the selected frames: one USD stage (``/kapka/surface``, and
     ``/kapka/fluid`` with ``with_particles``) or a PLY/OBJ sequence in the folder ``out``
     (with ``stem_particles_NNNN.ply`` beside it with ``with_particles``)."""
-    if format not in FORMATS:
-        raise ExportError(f"surface format {format!r}: choose one of {', '.join(FORMATS)}")
+    if format not in SURFACE_FORMATS:
+        raise ExportError(f"surface format {format!r}: choose one of {', '.join(SURFACE_FORMATS)}")
     if recording.dimension != 3:
         raise ExportError(f"{recording.path}: surface meshes need a 3D recording")
     options.check()

@@ -108,11 +108,13 @@ def export_vtk(
     folder: Path,
     frames: range,
     *,
-    stem: str,
+    stem: str | None = None,
     force: bool = False,
     on_frame: OnFrame | None = None,
 ) -> Path:
-    """``folder/stem.pvd`` and ``folder/stem_NNNN.vtp``; returns the ``.pvd``."""
+    """``folder/stem.pvd`` and ``folder/stem_NNNN.vtp`` (stem: the recording's name by
+    default); returns the ``.pvd``."""
+    stem = stem or recording.path.stem
     prepare_folder(folder, stem, (".pvd", ".vtp"), force)
     names = sequence_names(stem, frames, ".vtp")
     pvd = folder / f"{stem}.pvd"

@@ -63,6 +63,12 @@ def load_scene_text():
         ({"container.max": [1.0, 1.0]}, r"container\.max: expected 3 components"),
         ({"fluid.particle_radius": 1e-5, "blocks.0.count": [5000] * 3}, r"particles need about"),
         ({"fluid.eos": "ideal_gas"}, r"fluid\.eos: 'ideal_gas' is not one of linear, tait"),
+        ({"gravity": -9.81}, r"gravity: must be at least 0, got -9.81 \(a number is the size"),
+        ({"gravity": [0.0, -9.81]}, r"gravity: expected 3 components for a 3D scene, got 2"),
+        ({"gravity": [0.0, "down", 0.0]}, r"gravity\[1\]: expected float, got a string"),
+        ({"simulation.solver": "sph"}, r"simulation\.solver: 'sph' is not one of wcsph, dfsph"),
+        ({"iisph.max_iterations": 1}, r"iisph\.max_iterations: must be at least 2, got 1"),
+        ({"iisph.tolerance": 1e-3}, r"iisph\.tolerance: unknown key"),
     ],
 )
 def test_bad_scene_gives_one_line_naming_file_and_field(override, message):
@@ -70,6 +76,33 @@ def test_bad_scene_gives_one_line_naming_file_and_field(override, message):
         load_scene("cube", override)
     text = str(info.value)
     assert "\n" not in text and text.startswith("scene 'cube': ")
+
+
+def test_solver_tables_come_from_the_registry_and_round_trip():
+    from kapka.sph.solvers import SOLVERS
+
+    scene = load_scene("cube", {"iisph.max_error": 5e-4, "simulation.solver": "iisph"})
+    assert scene.solver_settings("iisph").max_error == 5e-4
+    assert scene.solver_settings("wcsph") is None  # WCSPH has no table of its own
+    keys = {f.key for f in schema()}
+    for name, solver in SOLVERS.items():
+        if solver.Settings is not None:
+            assert any(key.startswith(f"{name}.") for key in keys)
+    assert set(schema_choices("simulation.solver")) == set(SOLVERS)
+    import tomllib
+
+    assert scene_from_dict(tomllib.loads(scene.to_toml())) == scene
+
+
+def schema_choices(key):
+    return next(f.choices for f in schema() if f.key == key)
+
+
+def test_gravity_is_a_size_along_minus_y_or_a_vector():
+    assert load_scene("cube").gravity_vector == (0.0, -9.81, 0.0)
+    assert load_scene("cube", {"gravity": [1.0, -9.0, 0.5]}).gravity_vector == (1.0, -9.0, 0.5)
+    flat = load_scene("dam_break_2d", {"gravity": [2, -9]})
+    assert flat.gravity_vector == (2.0, -9.0, 0.0)
 
 
 def test_bad_toml_file_names_the_file(tmp_path):

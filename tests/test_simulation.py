@@ -72,6 +72,21 @@ def test_equation_of_state_is_clamped_at_zero(eos):
     assert sim.solver.sound_speed == pytest.approx(math.sqrt(1000.0 * gamma / 1000.0))
 
 
+def test_fluid_falls_along_the_gravity_vector():
+    """A free drop under g = (3, -4, 0) m/s^2 moves by g t^2 / 2 in 0.05 s (symplectic Euler
+    adds g t dt / 2: within 5%), along the vector."""
+    scene = kapka.load_scene(
+        "droplet",
+        {"simulation.duration": 0.05, "gravity": [3.0, -4.0, 0.0], "fluid.surface_tension": 0.0},
+    )
+    sim = kapka.Simulation(scene)
+    start = sim.x.astype(np.float64).mean(axis=0)
+    sim.run()
+    moved = sim.x.astype(np.float64).mean(axis=0) - start
+    np.testing.assert_allclose(moved[:2], [3.0 * 0.05**2 / 2, -4.0 * 0.05**2 / 2], rtol=0.05)
+    assert moved[0] / moved[1] == pytest.approx(-3.0 / 4.0, rel=1e-3) and moved[2] == 0.0
+
+
 def test_gravity_switch_and_ramp():
     still = kapka.Simulation(
         kapka.load_scene("droplet", {"simulation.duration": 0.05, "fluid.surface_tension": 0.0})

@@ -14,8 +14,8 @@ def test_diagonal_of_the_pressure_system_is_minus_dt2_rho0_over_rho2_alpha():
     sim = kapka.Simulation(compressed_blob(3, "iisph"))
     sim.find_neighbours()
     n, dt, rho0 = sim.particle_count, 1e-3, sim.material.rest_density
-    rho_ratio, alpha = sim.solver._prepare(n)
-    args = (sim.nbr, sim.count, sim.solver.grad, sim.solver.buffer("wall_grad", (n, 3), np.float32))
+    sim.solver.prepare()
+    rho_ratio, alpha, args = sim.solver.rho_ratio, sim.solver.alpha, sim.solver.pair_terms
     for i in (0, n // 2, n - 1):
         p = np.zeros(n, np.float32)
         p[i] = 1000.0

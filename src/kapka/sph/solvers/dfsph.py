@@ -32,13 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..density import summation_density
 from ..fields import Field
-from ..forces import accelerations
 from ..material import Material
 from ..setting import setting
-from .base import Solver
-from .pressure_terms import apply_kappa, density_factor_and_gradients, velocity_divergence
+from .incompressible import IncompressibleSolver
+from .pressure_terms import apply_kappa, velocity_divergence
 
 MIN_ITERATIONS = 2  # as SPlisHSPlasH's minIterations
 RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 2014, Sec. 3.2)
@@ -79,7 +77,7 @@ def kappa_update(source, alpha, scale, kappa_step, kappa_total):
         kappa_total[i] = new
 
 
-class DFSPH(Solver):
+class DFSPH(IncompressibleSolver):
     """The two DFSPH solvers and their warm-start state."""
 
     name = "dfsph"
@@ -93,50 +91,24 @@ class DFSPH(Solver):
 
     def __init__(self, sim, settings: DFSPHSettings):
         super().__init__(sim, settings)
-        self.volume = sim.material.mass / sim.material.rest_density
-        self.inv_h, self.sigma = 1.0 / sim.h, sim.material.sigma
         self.full_neighbourhood = sim.lattice_neighbours  # neighbours (self included) inside
         self.kappa_density = np.zeros(0, np.float32)
         self.kappa_divergence = np.zeros(0, np.float32)
-        self.rho_ratio = np.zeros(0, np.float32)
-        self.alpha = np.zeros(0, np.float32)
         self.divergence_error = 0.0
-        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
-        self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
         self._dt_limit: float | None = None  # step cap while recovering from a rejection
-
-    @classmethod
-    def tolerance(cls, settings: DFSPHSettings) -> float:
-        return settings.max_error
-
-    def likely_cause(self, trouble: str) -> str:
-        return (
-            "the time step is too large for the solver (lower simulation.cfl) or "
-            "dfsph.max_iterations too small"
-        )
-
-    def initial_density(self, mat: Material) -> None:
-        sim = self.sim
-        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
-        sim.boundary.volume_sums(sim.x, wall_sum)
-        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
-        sim.p[:] = 0.0
 
     def step(self, mat: Material, max_dt: float | None) -> float:
         """Bender & Koschier 2017, Algorithm 2."""
         sim, s = self.sim, self.settings
         t = time.perf_counter()
         self.prepare()
-        sim.rho[:] = self.rho_ratio * mat.rest_density
         t = sim.phase("density", t)
         sim.check_density()
         divergence_iterations = 0
         if s.divergence_solver and sim.last_dt > 0:
             divergence_iterations = self.solve_divergence(sim.v, sim.last_dt)
         t = sim.phase("pressure solve", t)
-        wall = self.buffer("wall_force", (sim.particle_count, 3))
-        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
-        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+        self.non_pressure_accelerations(mat)
         t = sim.phase("forces", t)
         dt = sim.time_step(0.0, max_dt)
         if self._dt_limit is not None:
@@ -164,38 +136,6 @@ class DFSPH(Solver):
         self.diagnostics["divergence_iterations"] = divergence_iterations
         return dt
 
-    def prepare(self) -> None:
-        """Densities, factors alpha and the stored gradients of this step's positions."""
-        sim = self.sim
-        n = sim.particle_count
-        if self.rho_ratio.shape[0] != n:
-            self.rho_ratio = np.empty(n, np.float32)
-            self.alpha = np.empty(n, np.float32)
-        for name in self.carried:
-            if getattr(self, name).shape[0] != n:
-                setattr(self, name, np.zeros(n, np.float32))
-        capacity = sim.nbr.shape[1]
-        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
-            self.grad = np.empty((n, capacity, 3), np.float32)
-            self.wall_grad = np.empty((n, 3), np.float32)
-        wall_sum = self.buffer("wall_sum", (n,))
-        wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
-        sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
-        density_factor_and_gradients(
-            sim.x,
-            sim.nbr,
-            sim.count,
-            wall_sum,
-            wall_grad_sum,
-            self.volume,
-            self.inv_h,
-            self.sigma,
-            self.rho_ratio,
-            self.alpha,
-            self.grad,
-            self.wall_grad,
-        )
-
     def solve_divergence(self, v, dt: float) -> int:
         """Make the velocity field divergence-free (error below max_divergence_error / dt)."""
         return self._solve(v, dt, self.kappa_divergence, density=False)
@@ -205,9 +145,8 @@ class DFSPH(Solver):
         return self._solve(v, dt, self.kappa_density, density=True)
 
     def _solve(self, v, dt, kappa_total, density: bool) -> int:
-        sim = self.sim
-        nbr, count = sim.nbr, sim.count
-        args = (nbr, count, self.grad, self.wall_grad)
+        count = self.sim.count
+        args = self.pair_terms
         n = v.shape[0]
         if n == 0:
             return 0

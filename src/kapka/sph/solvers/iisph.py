@@ -31,13 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ..density import summation_density
 from ..fields import Field
-from ..forces import accelerations
 from ..material import Material
 from ..setting import setting
-from .base import Solver
-from .pressure_terms import apply_kappa, density_factor_and_gradients, velocity_divergence
+from .incompressible import IncompressibleSolver
+from .pressure_terms import apply_kappa, velocity_divergence
 
 RELAXATION = 0.5  # omega of the relaxed Jacobi iteration (Ihmsen et al. 2014, Sec. 3.2)
 MIN_ITERATIONS = 2  # the paper's loop runs while the error is too large or l < 2
@@ -78,7 +76,7 @@ def pressure_over_density_squared(p, rho_ratio, rest_density, out):
         out[i] = rest_density * p[i] / (rho * rho)
 
 
-class IISPH(Solver):
+class IISPH(IncompressibleSolver):
     """Implicit incompressible SPH: one pressure Poisson solve per step."""
 
     name = "iisph"
@@ -89,42 +87,19 @@ class IISPH(Solver):
 
     def __init__(self, sim, settings: IISPHSettings):
         super().__init__(sim, settings)
-        self.volume = sim.material.mass / sim.material.rest_density
         self.pressure = np.zeros(0, np.float32)  # p of the last step, for the warm start
-        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
-
-    @classmethod
-    def tolerance(cls, settings: IISPHSettings) -> float:
-        return settings.max_error
-
-    def likely_cause(self, trouble: str) -> str:
-        return (
-            "the time step is too large for the solver (lower simulation.cfl) or "
-            "iisph.max_iterations too small"
-        )
-
-    def initial_density(self, mat: Material) -> None:
-        sim = self.sim
-        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
-        sim.boundary.volume_sums(sim.x, wall_sum)
-        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
-        sim.p[:] = 0.0
 
     def step(self, mat: Material, max_dt: float | None) -> float:
         sim = self.sim
-        n = sim.particle_count
         t = time.perf_counter()
-        rho_ratio, alpha = self._prepare(n)
-        sim.rho[:] = rho_ratio * mat.rest_density
+        self.prepare()
         t = sim.phase("density", t)
         sim.check_density()
-        wall = self.buffer("wall_force", (n, 3))
-        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
-        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+        self.non_pressure_accelerations(mat)
         t = sim.phase("forces", t)
         dt = sim.time_step(0.0, max_dt)
         sim.v += dt * sim.a
-        iterations, pressure_acceleration = self._solve(n, rho_ratio, alpha, dt, mat)
+        iterations, pressure_acceleration = self._solve(dt, mat)
         sim.v += dt * pressure_acceleration
         sim.p[:] = self.pressure
         t = sim.phase("pressure solve", t)
@@ -133,40 +108,10 @@ class IISPH(Solver):
         self.diagnostics["iterations"] = iterations
         return dt
 
-    def _prepare(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """rho_i / rho0, alpha_i and the stored gradients of this step's positions."""
-        sim = self.sim
-        if self.pressure.shape[0] != n:
-            self.pressure = np.zeros(n, np.float32)
-        capacity = sim.nbr.shape[1]
-        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
-            self.grad = np.empty((n, capacity, 3), np.float32)
-        rho_ratio = self.buffer("rho_ratio", (n,), np.float32)
-        alpha = self.buffer("alpha", (n,), np.float32)
-        wall_grad = self.buffer("wall_grad", (n, 3), np.float32)
-        wall_sum = self.buffer("wall_sum", (n,))
-        wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
-        sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
-        density_factor_and_gradients(
-            sim.x,
-            sim.nbr,
-            sim.count,
-            wall_sum,
-            wall_grad_sum,
-            self.volume,
-            1.0 / sim.h,
-            sim.material.sigma,
-            rho_ratio,
-            alpha,
-            self.grad,
-            wall_grad,
-        )
-        return rho_ratio, alpha
-
-    def _solve(self, n, rho_ratio, alpha, dt, mat) -> tuple[int, np.ndarray]:
+    def _solve(self, dt, mat) -> tuple[int, np.ndarray]:
         """The relaxed Jacobi iterations; returns them and the final pressure acceleration."""
         sim, s = self.sim, self.settings
-        args = (sim.nbr, sim.count, self.grad, self.buffer("wall_grad", (n, 3), np.float32))
+        n, rho_ratio, args = sim.particle_count, self.rho_ratio, self.pair_terms
         divergence = self.buffer("divergence", (n,), np.float32)
         velocity_divergence(sim.v, *args, divergence)
         advected = rho_ratio - 1.0 + dt * divergence  # rho*/rho0 - 1 without pressure
@@ -186,7 +131,9 @@ class IISPH(Solver):
                 iterations >= s.max_iterations
             ):
                 break
-            pressure_update(p, compression, rho_ratio, alpha, 1.0 / (dt * dt), mat.rest_density)
+            pressure_update(
+                p, compression, rho_ratio, self.alpha, 1.0 / (dt * dt), mat.rest_density
+            )
             iterations += 1
         self.density_error = error
         return iterations, acceleration

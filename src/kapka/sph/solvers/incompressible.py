@@ -1,0 +1,90 @@
+"""What the incompressible solvers (DFSPH, IISPH) share: a tolerance on the average density
+error, densities by summation with the stored pair gradients and the factor alpha of
+kapka.sph.solvers.pressure_terms, non-pressure forces, and time steps limited by the flow's
+speed alone (no speed of sound)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..density import summation_density
+from ..forces import accelerations
+from ..material import Material
+from .base import Solver
+from .pressure_terms import density_factor_and_gradients
+
+
+class IncompressibleSolver(Solver):
+    """Base of DFSPH and IISPH; their settings have ``max_error`` and ``max_iterations``."""
+
+    def __init__(self, sim, settings):
+        super().__init__(sim, settings)
+        self.volume = sim.material.mass / sim.material.rest_density
+        self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
+        self.alpha = np.zeros(0, np.float32)
+        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
+        self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
+
+    @classmethod
+    def tolerance(cls, settings) -> float:
+        return settings.max_error
+
+    def likely_cause(self, trouble: str) -> str:
+        return (
+            "the time step is too large for the solver (lower simulation.cfl) or "
+            f"{self.name}.max_iterations too small"
+        )
+
+    def initial_density(self, mat: Material) -> None:
+        """Summation densities; no pressure before the first solve."""
+        sim = self.sim
+        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
+        sim.boundary.volume_sums(sim.x, wall_sum)
+        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
+        sim.p[:] = 0.0
+
+    def prepare(self) -> None:
+        """Densities (into ``sim.rho`` too), factors alpha and the stored gradients of this
+        step's positions; the carried arrays start at zero for a new particle count."""
+        sim = self.sim
+        n = sim.particle_count
+        if self.rho_ratio.shape[0] != n:
+            self.rho_ratio = np.empty(n, np.float32)
+            self.alpha = np.empty(n, np.float32)
+        for name in self.carried:
+            if getattr(self, name).shape[0] != n:
+                setattr(self, name, np.zeros(n, np.float32))
+        capacity = sim.nbr.shape[1]
+        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
+            self.grad = np.empty((n, capacity, 3), np.float32)
+            self.wall_grad = np.empty((n, 3), np.float32)
+        wall_sum = self.buffer("wall_sum", (n,))
+        wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
+        sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
+        density_factor_and_gradients(
+            sim.x,
+            sim.nbr,
+            sim.count,
+            wall_sum,
+            wall_grad_sum,
+            self.volume,
+            1.0 / sim.h,
+            sim.material.sigma,
+            self.rho_ratio,
+            self.alpha,
+            self.grad,
+            self.wall_grad,
+        )
+        sim.rho[:] = self.rho_ratio * sim.material.rest_density
+
+    def non_pressure_accelerations(self, mat: Material) -> None:
+        """Viscosity, cohesion, gravity and the walls' friction into ``sim.a``."""
+        sim = self.sim
+        wall = self.buffer("wall_force", (sim.particle_count, 3))
+        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
+        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+
+    @property
+    def pair_terms(self) -> tuple:
+        """The arguments of velocity_divergence and apply_kappa before the field."""
+        return (self.sim.nbr, self.sim.count, self.grad, self.wall_grad)

@@ -26,6 +26,7 @@ def test_simulate_default_output_summary_and_info(tmp_path):
     text = kapka_cli("info", "simulation.nk", cwd=tmp_path).stdout
     assert "completed" in text and "fluid.viscosity" in text
     assert "simulation.output_rate  60 frames/s" in text  # the rate exports play at
+    assert "simulation.solver       wcsph" in text
 
 
 def test_simulate_refuses_to_overwrite_without_force(tmp_path):

@@ -517,6 +517,7 @@ def cmd_info(args) -> int:
         if key in fluid:
             rows.append((f"fluid.{key}", f"{fluid[key]:g}"))
     settings = scene.get("simulation", {})
+    rows.append(("simulation.solver", settings.get("solver", "wcsph")))
     rows.append(("simulation.duration", f"{settings.get('duration', 0):g} s"))
     if "output_rate" in settings:  # the frame rate exports and movies play at
         rows.append(("simulation.output_rate", f"{settings['output_rate']:g} frames/s"))

@@ -140,3 +140,14 @@ def test_first_run_says_it_compiles_and_later_runs_do_not(tmp_path):
     assert first.returncode == 0 and second.returncode == 0
     assert "Compiling kernels" in first.stderr
     assert "Compiling kernels" not in second.stderr
+
+
+def test_bench_measures_every_registered_solver():
+    from kapka.sph.solvers import SOLVERS
+
+    args = ["--particles", "3000", "--steps", "3", "--seconds", "0.005", "--no-compile-timing"]
+    run = kapka_cli("bench", *args)
+    assert run.returncode == 0, run.stderr
+    for name in SOLVERS:
+        assert f"{name.upper():<6}kapka" in run.stdout
+    assert "s per simulated second" in run.stdout

@@ -5,6 +5,7 @@ import pytest
 
 import kapka
 from kapka.sph.solvers import SOLVERS
+from kapka.sph.solvers.incompressible import IncompressibleSolver
 from kapka.validate import caliper_ratio, reference_table
 
 
@@ -92,7 +93,7 @@ def test_droplet_without_gravity_pulls_itself_round():
     assert max(last) < 1.15, f"caliper ratio {max(last):.3f}"
 
 
-INCOMPRESSIBLE = [name for name, s in SOLVERS.items() if s.Settings is not None]
+INCOMPRESSIBLE = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
 
 
 @pytest.mark.slow

@@ -306,8 +306,9 @@ def run_benchmark(
     import numba
 
     from .sph.solvers import SOLVERS
+    from .sph.solvers.incompressible import IncompressibleSolver
 
-    incompressible = [name for name, s in SOLVERS.items() if s.tolerance(s.Settings()) is not None]
+    incompressible = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
     print(
         f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
         f"{WARMUP_STEPS} warm-up steps, median per step; {', '.join(incompressible)}: the "

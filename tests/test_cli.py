@@ -145,9 +145,9 @@ def test_first_run_says_it_compiles_and_later_runs_do_not(tmp_path):
 def test_bench_measures_every_registered_solver():
     from kapka.sph.solvers import SOLVERS
 
-    args = ["--particles", "3000", "--steps", "3", "--seconds", "0.005", "--no-compile-timing"]
+    args = ["--particles", "3000", "--steps", "3", "--seconds", "0.02", "--no-compile-timing"]
     run = kapka_cli("bench", *args)
     assert run.returncode == 0, run.stderr
     for name in SOLVERS:
         assert f"{name.upper():<6}kapka" in run.stdout
-    assert "s per simulated second" in run.stdout
+    assert "s per simulated second" in run.stdout and "(0 steps" not in run.stdout

@@ -69,21 +69,22 @@ def test_fluid_on_a_flat_wall_starts_at_its_rest_density(dimension, excess):
     np.testing.assert_allclose(unscaled / rho0 - 1, excess, atol=0.002)
 
 
-def test_boundary_sums_point_into_the_wall_and_vanish_far_from_it():
+def test_boundary_sums_point_into_the_wall_and_reach_only_near_it():
     sim = kapka.Simulation(resting_layer(3))
     sim.find_neighbours()
     n = sim.particle_count
-    volume, gradient = np.empty(n), np.empty((n, 3))
+    volume, gradient = np.zeros(n), np.zeros((n, 3))
     sim.boundary.volume_and_gradient_sums(sim.x, volume, gradient)
     far = (np.abs(sim.x - [0.2, 0.04, 0.2]) < [0.1, 0.02, 0.1]).all(axis=1)
-    assert far.any() and (volume[far] == 0).all() and (gradient[far] == 0).all()
+    assert far.any() and (sim.boundary.count[far] == 0).all()  # no wall acts there
     floor = (np.abs(sim.x[:, [0, 2]] - 0.2) < 0.1).all(axis=1) & (sim.x[:, 1] < sim.diameter)
     assert (volume[floor] > 0.1).all()
     assert (gradient[floor, 1] < 0).all()  # grad W_ib points from the wall into the fluid's
     np.testing.assert_allclose(gradient[floor][:, [0, 2]], 0.0, atol=1e-6 * np.abs(gradient).max())
     plain = np.empty(n)
     sim.boundary.volume_sums(sim.x, plain)
-    np.testing.assert_allclose(plain, volume, rtol=1e-12)
+    near = sim.boundary.count > 0  # the sums are written where a wall acts
+    np.testing.assert_allclose(plain[near], volume[near], rtol=1e-12)
 
 
 def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding():
@@ -97,14 +98,14 @@ def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding():
     p = np.full(n, 500.0, np.float32)
     v = np.zeros((n, 3), np.float32)
     v[:, 0] = 0.5
-    push = np.empty((n, 3))
+    push = np.zeros((n, 3))
     sim.boundary.forces(sim.x, v, rho, p, sim.material, True, push)
     assert (push[floor, 1] > 0).all()
     assert (push[floor, 0] < 0).all()  # friction against the sliding
-    still = np.empty((n, 3))
+    still = np.zeros((n, 3))
     sim.boundary.forces(sim.x, np.zeros_like(v), rho, p, sim.material, True, still)
     np.testing.assert_allclose(still[floor, 0], 0.0, atol=1e-6 * np.abs(still).max())
-    none = np.empty((n, 3))
+    none = np.zeros((n, 3))
     sim.boundary.forces(sim.x, np.zeros_like(v), rho, p, sim.material, False, none)
     assert (none == 0).all()  # no pressure asked, no motion: nothing
 

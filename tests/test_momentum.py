@@ -21,10 +21,11 @@ def test_pair_forces_sum_to_zero(dimension):
     assert sim.boundary.count.sum() == 0  # far from every wall
     mat = sim.material
     no_wall = np.zeros(sim.particle_count)
-    density_and_pressure(sim.x, sim.nbr, sim.count, no_wall, mat, sim.rho, sim.p)
+    far = sim.boundary.count  # all zero
+    density_and_pressure(sim.x, sim.nbr, sim.count, no_wall, far, mat, sim.rho, sim.p)
     assert (sim.p > 0).mean() > 0.5
     wall = np.zeros((sim.particle_count, 3))
-    accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, sim.a)
+    accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, far, sim.a)
     total = np.abs(sim.a.astype(np.float64).sum(axis=0))
     scale = np.abs(sim.a.astype(np.float64)).sum(axis=0).max()
     assert scale > 0

@@ -8,23 +8,25 @@ from .kernels import kernel_w
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def density_at(i, x, nbr, count, wall_sum, mass, rest_density, inv_h, sigma):
+def density_at(i, x, nbr, count, wall_sum, wall_count, mass, rest_density, inv_h, sigma):
     """rho_i (float64); the neighbour list includes i itself, ``wall_sum`` is the boundary's
-    sum_b V_b W_ib."""
+    sum_b V_b W_ib, written for the particles with ``wall_count`` > 0 only."""
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     fluid = 0.0
     for k in range(count[i]):
         j = nbr[i, k]
         d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
         fluid += kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+    if wall_count[i] == 0:
+        return mass * fluid
     return mass * fluid + rest_density * wall_sum[i]
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def summation_density(x, nbr, count, wall_sum, mat, rho):
+def summation_density(x, nbr, count, wall_sum, wall_count, mat, rho):
     """rho_i of every fluid particle."""
     inv_h = 1.0 / mat.h
     for i in prange(x.shape[0]):
         rho[i] = density_at(
-            i, x, nbr, count, wall_sum, mat.mass, mat.rest_density, inv_h, mat.sigma
+            i, x, nbr, count, wall_sum, wall_count, mat.mass, mat.rest_density, inv_h, mat.sigma
         )

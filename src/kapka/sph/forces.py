@@ -19,9 +19,10 @@ from .viscosity import monaghan_pair
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, a):
+def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count, a):
     """Pressure (if ``with_pressure``), viscosity, cohesion, gravity and the wall's
-    acceleration ``wall`` (n, 3) of every fluid particle, into ``a``."""
+    acceleration ``wall`` (n, 3; read where ``wall_count`` > 0) of every fluid particle,
+    into ``a``."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     m = mat.mass
@@ -58,6 +59,10 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, a):
         a0 += mat.viscosity * lap0
         a1 += mat.viscosity * lap1
         a2 += mat.viscosity * lap2
-        a[i, 0] = a0 + wall[i, 0]
-        a[i, 1] = a1 + wall[i, 1]
-        a[i, 2] = a2 + wall[i, 2]
+        if wall_count[i] > 0:
+            a0 += wall[i, 0]
+            a1 += wall[i, 1]
+            a2 += wall[i, 2]
+        a[i, 0] = a0
+        a[i, 1] = a1
+        a[i, 2] = a2

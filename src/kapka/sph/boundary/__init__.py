@@ -4,12 +4,17 @@ A boundary method is a class built from the scene, the neighbour grid and the fl
 constants, with
 
 - ``x``: its particle positions (recorded for the viewers), ``find_neighbours(x)`` after every
-  sort of the fluid particles;
+  sort of the fluid particles, and ``count``: per fluid particle, how many of its wall
+  neighbours act on it (0 far from every wall);
 - ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
 - ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
   incompressible solvers' pressure terms;
 - ``forces(x, v, rho, p, mat, with_pressure, out)``: the wall's pressure push (if asked) and
-  friction on every fluid particle.
+  friction.
+
+The three write ``out`` (and ``grad``) only where ``count`` > 0, and the fluid kernels read
+them only there: most particles are far from a wall, and touching their rows cost the WCSPH
+step 1% (measured on the 28k-particle dam break).
 
 Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks it.
 """

@@ -56,28 +56,29 @@ class Akinci2012:
         self.volume = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
         self.nbr = np.empty((0, 1), np.int32)
         self.count = np.zeros(0, np.int32)
+        self.near = np.zeros(0, np.int64)  # the fluid particles with a wall neighbour
 
     def find_neighbours(self, x: np.ndarray) -> None:
         """Wall neighbours of every fluid particle (call after each sort of the fluid)."""
         self.nbr, self.count = self.search.neighbours(x, self.x, self._start)
+        self.near = np.flatnonzero(self.count)
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
-        """out_i = sum_b V_b W_ib (float64)."""
-        wall_volume_sums(
-            x, self.x, self.volume, self.nbr, self.count, 1.0 / self.h, self.sigma, out
-        )
+        """out_i = sum_b V_b W_ib (float64), written where count_i > 0 only."""
+        args = (self.x, self.volume, self.nbr, self.count, self.near)
+        wall_volume_sums(x, *args, 1.0 / self.h, self.sigma, out)
 
     def volume_and_gradient_sums(self, x: np.ndarray, out: np.ndarray, grad: np.ndarray) -> None:
-        """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib (float64)."""
-        wall_volume_and_gradient_sums(
-            x, self.x, self.volume, self.nbr, self.count, 1.0 / self.h, self.sigma, out, grad
-        )
+        """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib (float64), written where
+        count_i > 0 only."""
+        args = (self.x, self.volume, self.nbr, self.count, self.near)
+        wall_volume_and_gradient_sums(x, *args, 1.0 / self.h, self.sigma, out, grad)
 
     def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
-        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64)."""
-        wall_forces(
-            x, v, rho, p, self.x, self.volume, self.nbr, self.count, mat, with_pressure, out
-        )
+        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
+        written where count_i > 0 only."""
+        args = (self.x, self.volume, self.nbr, self.count, self.near)
+        wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -98,9 +99,10 @@ def boundary_volumes(xb, nbr, count, inv_h, sigma):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def wall_volume_sums(x, xb, vb, nbr, count, inv_h, sigma, out):
-    """Akinci 2012, Eq. 6 over rho0: out_i = sum_b V_b W_ib."""
-    for i in prange(x.shape[0]):
+def wall_volume_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out):
+    """Akinci 2012, Eq. 6 over rho0: out_i = sum_b V_b W_ib for the particles ``near``."""
+    for m in prange(near.shape[0]):
+        i = near[m]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         total = 0.0
         for k in range(count[i]):
@@ -111,9 +113,10 @@ def wall_volume_sums(x, xb, vb, nbr, count, inv_h, sigma, out):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, inv_h, sigma, out, grad):
-    """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib, in one pass."""
-    for i in prange(x.shape[0]):
+def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out, grad):
+    """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib of the particles ``near``."""
+    for m in prange(near.shape[0]):
+        i = near[m]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         total = 0.0
         w0 = 0.0
@@ -135,14 +138,15 @@ def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, inv_h, sigma, out, grad
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def wall_forces(x, v, rho, p, xb, vb, nbr, count, mat, with_pressure, out):
+def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out):
     """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
     Eq. 11 friction (Monaghan's Laplacian against a wall at rest, times walls.viscosity)."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
     wall_pressure = mat.rest_density if with_pressure else 0.0  # a multiplier, not a branch
-    for i in prange(x.shape[0]):
+    for m in prange(near.shape[0]):
+        i = near[m]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
         pi_term = p[i] / (rho[i] * rho[i])

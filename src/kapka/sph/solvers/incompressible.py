@@ -40,7 +40,7 @@ class IncompressibleSolver(Solver):
         sim = self.sim
         wall_sum = self.buffer("wall_sum", (sim.particle_count,))
         sim.boundary.volume_sums(sim.x, wall_sum)
-        summation_density(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho)
+        summation_density(sim.x, sim.nbr, sim.count, wall_sum, sim.boundary.count, mat, sim.rho)
         sim.p[:] = 0.0
 
     def prepare(self) -> None:
@@ -67,6 +67,7 @@ class IncompressibleSolver(Solver):
             sim.count,
             wall_sum,
             wall_grad_sum,
+            sim.boundary.count,
             self.volume,
             1.0 / sim.h,
             sim.material.sigma,
@@ -82,7 +83,19 @@ class IncompressibleSolver(Solver):
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
         sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
-        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, False, wall, sim.a)
+        accelerations(
+            sim.x,
+            sim.v,
+            sim.rho,
+            sim.p,
+            sim.nbr,
+            sim.count,
+            mat,
+            False,
+            wall,
+            sim.boundary.count,
+            sim.a,
+        )
 
     @property
     def pair_terms(self) -> tuple:

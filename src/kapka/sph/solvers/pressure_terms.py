@@ -19,12 +19,25 @@ from ..kernels import kernel_grad_factor, kernel_w
 
 @njit(cache=True, parallel=True, fastmath=True)
 def density_factor_and_gradients(
-    x, nbr, count, wall_sum, wall_grad_sum, volume, inv_h, sigma, rho_ratio, alpha, grad, wall_grad
+    x,
+    nbr,
+    count,
+    wall_sum,
+    wall_grad_sum,
+    wall_count,
+    volume,
+    inv_h,
+    sigma,
+    rho_ratio,
+    alpha,
+    grad,
+    wall_grad,
 ):
     """In one pass over the neighbours: rho_i / rho0 by summation, the DFSPH factor
     alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier 2017,
     Eq. 12, walls in the first sum only), V_j grad W_ij of every fluid pair (grad[i, k]) and
-    the boundary's sum_b V_b grad W_ib (wall_grad[i], from ``wall_grad_sum``)."""
+    the boundary's sum_b V_b grad W_ib (wall_grad[i], from ``wall_grad_sum``; the boundary's
+    sums are read where ``wall_count`` > 0, zero elsewhere)."""
     for i in prange(x.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         ratio = 0.0
@@ -45,11 +58,16 @@ def density_factor_and_gradients(
             g1 += g * d1
             g2 += g * d2
             squares += g * g * (d0 * d0 + d1 * d1 + d2 * d2)
-        w0, w1, w2 = wall_grad_sum[i, 0], wall_grad_sum[i, 1], wall_grad_sum[i, 2]
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        if wall_count[i] > 0:
+            w0, w1, w2 = wall_grad_sum[i, 0], wall_grad_sum[i, 1], wall_grad_sum[i, 2]
+            ratio += wall_sum[i]
         wall_grad[i, 0] = w0
         wall_grad[i, 1] = w1
         wall_grad[i, 2] = w2
-        rho_ratio[i] = ratio + wall_sum[i]
+        rho_ratio[i] = ratio
         g0 += w0
         g1 += w1
         g2 += w2

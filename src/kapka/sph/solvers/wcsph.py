@@ -39,12 +39,12 @@ def pressure_from_density(rho, mat):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def density_and_pressure(x, nbr, count, wall_sum, mat, rho, p):
+def density_and_pressure(x, nbr, count, wall_sum, wall_count, mat, rho, p):
     """Summation density (fluid and wall) and EOS pressure of every fluid particle."""
     inv_h = 1.0 / mat.h
     for i in prange(x.shape[0]):
         density = density_at(
-            i, x, nbr, count, wall_sum, mat.mass, mat.rest_density, inv_h, mat.sigma
+            i, x, nbr, count, wall_sum, wall_count, mat.mass, mat.rest_density, inv_h, mat.sigma
         )
         rho[i] = density
         p[i] = pressure_from_density(density, mat)
@@ -73,7 +73,8 @@ class WCSPH(Solver):
         sim = self.sim
         wall_sum = self.buffer("wall_sum", (sim.particle_count,))
         sim.boundary.volume_sums(sim.x, wall_sum)
-        density_and_pressure(sim.x, sim.nbr, sim.count, wall_sum, mat, sim.rho, sim.p)
+        wall_count = sim.boundary.count
+        density_and_pressure(sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat, sim.rho, sim.p)
 
     def step(self, mat: Material, max_dt: float | None) -> float:
         sim = self.sim
@@ -83,7 +84,19 @@ class WCSPH(Solver):
         self.density_error = sim.check_density()
         wall = self.buffer("wall_force", (sim.particle_count, 3))
         sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, True, wall)
-        accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, sim.a)
+        accelerations(
+            sim.x,
+            sim.v,
+            sim.rho,
+            sim.p,
+            sim.nbr,
+            sim.count,
+            mat,
+            True,
+            wall,
+            sim.boundary.count,
+            sim.a,
+        )
         t = sim.phase("forces", t)
         dt = sim.time_step(self.sound_speed, max_dt)
         symplectic_euler(sim.x, sim.v, sim.a, dt)

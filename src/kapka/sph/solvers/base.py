@@ -18,7 +18,6 @@ A solver declares, as class attributes:
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 import numpy as np
@@ -59,18 +58,8 @@ class Solver:
         return None
 
     def speed_limit(self) -> tuple[float, str]:
-        """A speed no particle of a sound run reaches, and what it is, for the blow-up check.
-
-        Incompressible solvers have no speed of sound: ten times the fastest start plus a fall
-        through the container, sqrt(v0^2 + 2 |g| H), and at least 10 m/s."""
-        scene = self.sim.scene
-        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
-        g = np.asarray(self.sim.gravity_vector, float)
-        gravity = math.sqrt(float(g @ g))
-        extent = np.asarray(scene.container.max, float) - np.asarray(scene.container.min, float)
-        height = float(np.abs(g[: len(extent)] / gravity) @ extent) if gravity > 0 else 0.0
-        limit = 10.0 * max(math.sqrt(v0**2 + 2.0 * gravity * height), 1.0)
-        return limit, "ten times what a fall through the container reaches"
+        """A speed no particle of a sound run reaches, and what it is, for the blow-up check."""
+        raise NotImplementedError
 
     def likely_cause(self, trouble: str) -> str:
         """The likely cause of a blow-up: ``trouble`` is "compression" or "speed"."""

@@ -5,6 +5,8 @@ speed alone (no speed of sound)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..density import summation_density
@@ -28,6 +30,18 @@ class IncompressibleSolver(Solver):
     @classmethod
     def tolerance(cls, settings) -> float:
         return settings.max_error
+
+    def speed_limit(self) -> tuple[float, str]:
+        """No speed of sound bounds an incompressible flow: ten times the fastest start plus a
+        fall through the container, sqrt(v0^2 + 2 |g| H), and at least 10 m/s."""
+        scene = self.sim.scene
+        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
+        g = np.asarray(self.sim.gravity_vector, float)
+        gravity = math.sqrt(float(g @ g))
+        extent = np.asarray(scene.container.max, float) - np.asarray(scene.container.min, float)
+        height = float(np.abs(g[: len(extent)] / gravity) @ extent) if gravity > 0 else 0.0
+        limit = 10.0 * max(math.sqrt(v0**2 + 2.0 * gravity * height), 1.0)
+        return limit, "ten times what a fall through the container reaches"
 
     def likely_cause(self, trouble: str) -> str:
         return (

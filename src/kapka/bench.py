@@ -330,7 +330,7 @@ def run_benchmark(
             k = _child("kapka", n, steps, solver)
             row[solver] = k
             ph = k["phases_ms"]
-            if solver == "wcsph":
+            if len(row) == 2:  # after the first solver: the scene's sizes
                 print(
                     f"\n~{n:,} particles: kapka {k['particles']:,} fluid + {k['boundary']:,} wall"
                 )

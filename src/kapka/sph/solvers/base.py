@@ -23,6 +23,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..fields import Field
+from ..forces import accelerations
 from ..material import Material
 
 
@@ -64,6 +65,26 @@ class Solver:
     def likely_cause(self, trouble: str) -> str:
         """The likely cause of a blow-up: ``trouble`` is "compression" or "speed"."""
         raise NotImplementedError
+
+    def accelerations(self, mat: Material, with_pressure: bool) -> None:
+        """``sim.a``: the boundary's push (with the pressure, if asked) and friction, then the
+        fluid's pressure (if asked), viscosity, cohesion and gravity (kapka.sph.forces)."""
+        sim = self.sim
+        wall = self.buffer("wall_force", (sim.particle_count, 3))
+        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, with_pressure, wall)
+        accelerations(
+            sim.x,
+            sim.v,
+            sim.rho,
+            sim.p,
+            sim.nbr,
+            sim.count,
+            mat,
+            with_pressure,
+            wall,
+            sim.boundary.count,
+            sim.a,
+        )
 
     def buffer(self, name: str, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
         """A scratch array reused between steps (new when the particle count changes)."""

@@ -108,7 +108,7 @@ class DFSPH(IncompressibleSolver):
         if s.divergence_solver and sim.last_dt > 0:
             divergence_iterations = self.solve_divergence(sim.v, sim.last_dt)
         t = sim.phase("pressure solve", t)
-        self.non_pressure_accelerations(mat)
+        self.accelerations(mat, with_pressure=False)  # the non-pressure forces
         t = sim.phase("forces", t)
         dt = sim.time_step(0.0, max_dt)
         if self._dt_limit is not None:

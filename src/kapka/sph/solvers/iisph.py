@@ -95,7 +95,7 @@ class IISPH(IncompressibleSolver):
         self.prepare()
         t = sim.phase("density", t)
         sim.check_density()
-        self.non_pressure_accelerations(mat)
+        self.accelerations(mat, with_pressure=False)  # the non-pressure forces
         t = sim.phase("forces", t)
         dt = sim.time_step(0.0, max_dt)
         sim.v += dt * sim.a

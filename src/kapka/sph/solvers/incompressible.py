@@ -10,7 +10,6 @@ import math
 import numpy as np
 
 from ..density import summation_density
-from ..forces import accelerations
 from ..material import Material
 from .base import Solver
 from .pressure_terms import density_factor_and_gradients
@@ -91,25 +90,6 @@ class IncompressibleSolver(Solver):
             self.wall_grad,
         )
         sim.rho[:] = self.rho_ratio * sim.material.rest_density
-
-    def non_pressure_accelerations(self, mat: Material) -> None:
-        """Viscosity, cohesion, gravity and the walls' friction into ``sim.a``."""
-        sim = self.sim
-        wall = self.buffer("wall_force", (sim.particle_count, 3))
-        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, False, wall)
-        accelerations(
-            sim.x,
-            sim.v,
-            sim.rho,
-            sim.p,
-            sim.nbr,
-            sim.count,
-            mat,
-            False,
-            wall,
-            sim.boundary.count,
-            sim.a,
-        )
 
     @property
     def pair_terms(self) -> tuple:

@@ -21,7 +21,6 @@ import time
 from numba import njit, prange
 
 from ..density import density_at
-from ..forces import accelerations
 from ..material import Material
 from ..time_step import symplectic_euler
 from .base import Solver
@@ -82,21 +81,7 @@ class WCSPH(Solver):
         self._density_and_pressure(mat)
         t = sim.phase("density", t)
         self.density_error = sim.check_density()
-        wall = self.buffer("wall_force", (sim.particle_count, 3))
-        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, True, wall)
-        accelerations(
-            sim.x,
-            sim.v,
-            sim.rho,
-            sim.p,
-            sim.nbr,
-            sim.count,
-            mat,
-            True,
-            wall,
-            sim.boundary.count,
-            sim.a,
-        )
+        self.accelerations(mat, with_pressure=True)
         t = sim.phase("forces", t)
         dt = sim.time_step(self.sound_speed, max_dt)
         symplectic_euler(sim.x, sim.v, sim.a, dt)

@@ -1,24 +1,22 @@
-"""Engine benchmark: the 3D dam break at fixed particle counts, kapka against SPlisHSPlasH.
+"""Engine benchmark: every solver's step on the 3D dam break, then kapka against SPlisHSPlasH.
 
 ``python bench/engine.py`` or ``kapka bench``. Each measurement runs in a fresh subprocess
 (so peak memory is per size and caches are under control) and prints medians over the timed
-steps. If ``pysplishsplash`` is installed, SPlisHSPlasH runs the same dam break (same tank,
-column, particle radius, stiffness and viscosity, Akinci 2012 boundary) in the same run, and
-the ratio is printed: WCSPH per step at a fixed step, DFSPH as wall time per simulated second
-with the CFL step at the same tolerance. Figures, never pass/fail: these machines are shared
-and noisy.
+steps. The comparison with SPlisHSPlasH runs its own bundled dam break as its users run it
+(kapka.bench_splishsplash) when ``pysplishsplash`` is installed (the ``bench`` extra).
+Figures, never pass/fail: these machines are shared and noisy.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from importlib import import_module
 from pathlib import Path
 
 COLUMN_VOLUME = 0.4 * 0.6 * 0.6  # m^3, the dam_break scene's fluid block
@@ -99,145 +97,11 @@ def measure_kapka_seconds(particles: int, duration: float, max_error: float, sol
     }
 
 
-UNIT_BOX_OBJ = (
-    "\n".join(
-        [
-            "v -0.5 -0.5 -0.5",
-            "v 0.5 -0.5 -0.5",
-            "v 0.5 0.5 -0.5",
-            "v -0.5 0.5 -0.5",
-            "v -0.5 -0.5 0.5",
-            "v 0.5 -0.5 0.5",
-            "v 0.5 0.5 0.5",
-            "v -0.5 0.5 0.5",
-            "f 1 3 2",
-            "f 1 4 3",
-            "f 5 6 7",
-            "f 5 7 8",
-            "f 1 2 6",
-            "f 1 6 5",
-            "f 4 8 7",
-            "f 4 7 3",
-            "f 1 5 8",
-            "f 1 8 4",
-            "f 2 3 7",
-            "f 2 7 6",
-        ]
-    )
-    + "\n"
-)
-
-
-def _run_splishsplash(
-    particles: int, workdir: Path, configuration: dict, stop_at: float
-) -> list[float]:
-    """Run SPlisHSPlasH on the kapka dam break; returns the wall-clock time of every step."""
-    import pysplishsplash as sph
-
-    from .scene import load_scene
-
-    scene = load_scene("dam_break", {"fluid.particle_radius": radius_for(particles)})
-    box = workdir / "UnitBox.obj"
-    box.write_text(UNIT_BOX_OBJ)
-    config = {
-        "Configuration": {
-            "particleRadius": scene.fluid.particle_radius,
-            "gravitation": [0, -scene.gravity, 0],
-            "boundaryHandlingMethod": 0,
-            "stiffness": scene.fluid.stiffness,
-            "exponent": 1,
-            "enableVTKExport": False,
-            "enablePartioExport": False,
-            **configuration,
-        },
-        "Materials": [
-            {
-                "id": "Fluid",
-                "density0": scene.fluid.rest_density,
-                "viscosityMethod": 1,
-                "viscosity": scene.fluid.viscosity,
-            }
-        ],
-        "RigidBodies": [
-            {
-                "geometryFile": str(box.resolve()),
-                "translation": [0.8, 0.4, 0.3],
-                "scale": [1.6, 0.8, 0.6],
-                "isDynamic": False,
-                "isWall": True,
-                "mapInvert": True,
-                "mapThickness": 0.0,
-                "mapResolution": [40, 20, 15],
-            }
-        ],
-        "FluidBlocks": [{"denseMode": 0, "start": [0.0, 0.0, 0.0], "end": [0.4, 0.6, 0.6]}],
-    }
-    scene_file = workdir / "dam_break.json"
-    scene_file.write_text(json.dumps(config))
-    base = sph.Exec.SimulatorBase()
-    base.init(
-        useGui=False,
-        sceneFile=str(scene_file.resolve()),
-        outputDir=str((workdir / "out").resolve()),
-    )
-    base.setValueFloat(base.STOP_AT, stop_at)
-    stamps: list[float] = []
-    base.setTimeStepCB(lambda: stamps.append(time.perf_counter()))
-    base.run()
-    return stamps
-
-
-def measure_splishsplash(particles: int, steps: int, workdir: Path) -> dict:
-    """SPlisHSPlasH's WCSPH at a fixed time step, so both codes take the same small steps."""
-    import numpy as np
-
-    dt = 1e-4
-    stamps = _run_splishsplash(
-        particles,
-        workdir,
-        {"simulationMethod": 0, "timeStepSize": dt, "cflMethod": 0},
-        (WARMUP_STEPS + steps + 0.5) * dt,
-    )
-    median = float(np.median(np.diff(stamps)[WARMUP_STEPS:]))
-    count = int(round(COLUMN_VOLUME / (2 * radius_for(particles)) ** 3))  # estimate
-    return {"particles": count, "step_ms": 1e3 * median, "particle_steps_per_s": count / median}
-
-
-def measure_splishsplash_dfsph(
-    particles: int, duration: float, max_error: float, workdir: Path
-) -> dict:
-    """SPlisHSPlasH's DFSPH: CFL step (its cflFactor 1 is kapka's cfl 0.4), same tolerance."""
-    stamps = _run_splishsplash(
-        particles,
-        workdir,
-        {
-            "simulationMethod": 4,
-            "timeStepSize": 0.001,
-            "cflMethod": 1,
-            "cflFactor": 1,
-            "cflMaxTimeStepSize": 0.005,
-            "DFSPH": {
-                "minIterations": 2,
-                "maxIterations": 100,
-                "maxError": 100 * max_error,
-                "maxIterationsV": 100,
-                "maxErrorV": 0.1,
-                "enableDivergenceSolver": True,
-            },
-        },
-        duration,
-    )
-    return {
-        "particles": 0,
-        "steps": len(stamps),
-        "wall_per_sim_s": (stamps[-1] - stamps[0]) / duration,
-    }
-
-
 def _child(kind: str, *args) -> dict:
-    """Run one measurement in a subprocess; its last stdout line is the JSON result."""
+    """Run one measurement (``function`` of this module or ``module:function`` of kapka) in a
+    fresh subprocess and folder; its last stdout line is the JSON result."""
     env = dict(os.environ)
-    if kind.startswith("splishsplash"):
+    if "splishsplash" in kind:
         glvnd = "/lib/x86_64-linux-gnu/libGLdispatch.so.0"  # its import crashes without it
         if os.path.exists(glvnd):
             env["LD_PRELOAD"] = glvnd
@@ -250,23 +114,13 @@ def _child(kind: str, *args) -> dict:
     if result.returncode != 0 or not lines:
         tail = (result.stderr or result.stdout).strip().splitlines()[-1:] or ["no output"]
         raise RuntimeError(f"{kind} benchmark failed: {tail[0]}")
-    row = json.loads(lines[-1])
-    reported = re.search(r"Number of fluid particles: (\d+)", result.stdout)
-    if kind.startswith("splishsplash") and reported:  # its own count, from the C++ library
-        row["particles"] = int(reported.group(1))
-        if "step_ms" in row:
-            row["particle_steps_per_s"] = row["particles"] / (row["step_ms"] / 1e3)
-    return row
+    return json.loads(lines[-1])
 
 
 def _child_main(kind: str, *args) -> None:
-    measure = {
-        "kapka": measure_kapka,
-        "kapka_seconds": measure_kapka_seconds,
-        "splishsplash": lambda *a: measure_splishsplash(*a, Path.cwd()),
-        "splishsplash_dfsph": lambda *a: measure_splishsplash_dfsph(*a, Path.cwd()),
-    }
-    print(json.dumps(measure[kind](*args)), flush=True)
+    module, _, name = kind.rpartition(":")
+    namespace = import_module(f"kapka.{module}") if module else sys.modules[__name__]
+    print(json.dumps(getattr(namespace, name)(*args)), flush=True)
 
 
 def start_time(cache_dir: str) -> float:
@@ -281,30 +135,19 @@ def start_time(cache_dir: str) -> float:
     return time.perf_counter() - t0
 
 
-def splishsplash_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("pysplishsplash") is not None
-
-
-def _side_by_side(kind: str, *args) -> dict | None:
-    try:
-        return _child(kind, *args)
-    except RuntimeError as exc:
-        print(f"  SPlisHSPlasH   {exc}")
-        return None
-
-
 def run_benchmark(
     sizes: list[int],
     steps: int,
     compile_timing: bool = True,
     seconds: float = 0.25,
     max_error: float = 5e-4,
+    baseline_seconds: float = 0.3,
+    records: Path = Path("bench-records.jsonl"),
 ) -> list[dict]:
     """Measure and print; returns the rows."""
     import numba
 
+    from . import bench_splishsplash
     from .sph.solvers import SOLVERS
     from .sph.solvers.incompressible import IncompressibleSolver
 
@@ -321,13 +164,10 @@ def run_benchmark(
             warm = start_time(cache)
         print(f"start to first step: cold (compiling) {cold:.1f} s, warm (cached) {warm:.2f} s")
     rows = []
-    baseline = splishsplash_available()
-    if not baseline:
-        print("(pysplishsplash is not installed: no side-by-side baseline in this run)")
     for n in sizes:
         row = {"target": n}
         for solver in SOLVERS:
-            k = _child("kapka", n, steps, solver)
+            k = _child("measure_kapka", n, steps, solver)
             row[solver] = k
             ph = k["phases_ms"]
             if len(row) == 2:  # after the first solver: the scene's sizes
@@ -340,40 +180,19 @@ def run_benchmark(
                 f"peak memory {k['peak_memory_mb']:.0f} MB"
             )
             print("    " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in ph.items() if ms > 0))
-        s = _side_by_side("splishsplash", n, steps) if baseline else None
-        if s is not None:
-            k = row["wcsph"]
-            row["splishsplash"] = s
-            print(
-                f"  WCSPH SPlisHSPlasH  {s['step_ms']:8.2f} ms/step  "
-                f"{s['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s  "
-                f"({s['particles']:,} fluid)"
-            )
-            print(
-                f"  WCSPH kapka / SPlisHSPlasH: "
-                f"{k['particle_steps_per_s'] / s['particle_steps_per_s']:.2f}x"
-            )
-        if seconds <= 0:
-            rows.append(row)
-            continue
-        for solver in incompressible:
-            d = _child("kapka_seconds", n, seconds, max_error, solver)
+        for solver in incompressible if seconds > 0 else ():
+            d = _child("measure_kapka_seconds", n, seconds, max_error, solver)
             row[f"{solver}_seconds"] = d
             print(
                 f"  {solver.upper():<6}kapka       {d['wall_per_sim_s']:8.1f} s per simulated "
                 f"second  ({d['steps']} steps, {d['iterations']:.1f} iterations/step, average "
                 f"density error {100 * d['density_error']:.4f}%)"
             )
-        sd = _side_by_side("splishsplash_dfsph", n, seconds, max_error) if baseline else None
-        if sd is not None:
-            row["splishsplash_dfsph"] = sd
-            print(
-                f"  DFSPH SPlisHSPlasH  {sd['wall_per_sim_s']:8.1f} s per simulated second"
-                f"  ({sd['steps']} steps)"
-            )
-            print(
-                f"  DFSPH SPlisHSPlasH / kapka wall time: "
-                f"{sd['wall_per_sim_s'] / row['dfsph_seconds']['wall_per_sim_s']:.2f}x"
-            )
         rows.append(row)
+    if baseline_seconds <= 0:
+        return rows
+    if not bench_splishsplash.available():
+        print("\n(pysplishsplash is not installed, pip install -e '.[bench]': no comparison)")
+        return rows
+    bench_splishsplash.run_comparison(sizes, baseline_seconds, records, _child)
     return rows

@@ -139,6 +139,18 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--no-compile-timing", action="store_true", help="skip the cold and warm start measurements"
     )
+    bench.add_argument(
+        "--baseline-seconds",
+        type=float,
+        default=0.3,
+        help="simulated seconds of the comparison with SPlisHSPlasH on its own dam break "
+        "(0 skips it; needs pysplishsplash)",
+    )
+    bench.add_argument(
+        "--records",
+        default="bench-records.jsonl",
+        help="JSON-lines file the comparison appends every run's raw record to",
+    )
     return parser
 
 
@@ -640,6 +652,8 @@ def cmd_bench(args) -> int:
         args.steps,
         compile_timing=not args.no_compile_timing,
         seconds=args.seconds,
+        baseline_seconds=args.baseline_seconds,
+        records=Path(args.records),
     )
     return 0
 

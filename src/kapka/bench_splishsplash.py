@@ -1,0 +1,253 @@
+"""kapka against SPlisHSPlasH on SPlisHSPlasH's own dam break, as its users run it.
+
+SPlisHSPlasH (the ``pysplishsplash`` package, the ``bench`` extra) runs its bundled
+``DamBreakModel.json`` unchanged but for the particle radius that sets the size: DFSPH at
+0.05 % average density error, CFL step, volume-map walls (Bender et al. 2019); a second row
+runs the same scene with its Akinci 2012 boundary particles. kapka runs its copy of that
+geometry, the built-in scene ``dam_break_box``, with its own walls. Every run happens in a
+fresh process and folder (so SPlisHSPlasH builds its volume map, which it caches, every time)
+and prints a sanity line (steps, time-step range, largest speed, average density error) so a
+broken start shows. The average density error is measured alike in both codes: the mean
+compression (rho/rho0 - 1, where positive) of the summation densities of each step. Every run's
+raw record (configuration, steps, times, errors) is appended
+to a JSON-lines file so that any figure quoted can be traced and rerun.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+
+SCENE = "DamBreakModel.json"
+BLOCK_VOLUME = 1.0  # m^3, the scene's fluid block
+BOUNDARIES = {"volume maps": 2, "Akinci": 0}  # SPlisHSPlasH's boundaryHandlingMethod
+
+
+def radius_for(particles: int) -> float:
+    """Particle radius that fills the 1 m^3 block with about ``particles`` particles."""
+    return 0.5 * (BLOCK_VOLUME / particles) ** (1 / 3)
+
+
+def bundled_scene() -> Path:
+    """SPlisHSPlasH's DamBreakModel.json as pysplishsplash installs it."""
+    for file in metadata.distribution("pysplishsplash").files or []:
+        if file.name == SCENE:
+            return Path(file.locate()).resolve()
+    raise FileNotFoundError(f"pysplishsplash installs no {SCENE}")
+
+
+def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict:
+    """SPlisHSPlasH's DamBreakModel at ``particles`` for ``duration`` simulated seconds, run
+    in the current folder (a fresh one: its volume map is built, not loaded from a cache)."""
+    import numpy as np
+    import pysplishsplash as sph
+
+    source = bundled_scene()
+    scene = json.loads(source.read_text())
+    config = scene["Configuration"]
+    config["particleRadius"] = radius_for(particles)
+    config["boundaryHandlingMethod"] = BOUNDARIES[boundary]
+    config["enableVTKExport"] = False
+    config["enablePartioExport"] = False
+    for body in scene["RigidBodies"]:  # its paths are relative to the bundled scene
+        body["geometryFile"] = str((source.parent / body["geometryFile"]).resolve())
+    workdir = Path.cwd()
+    scene_file = workdir / "scene.json"
+    scene_file.write_text(json.dumps(scene, indent=1))
+    steps: list[tuple] = []  # per step: wall clock, time, dt, iterations, speed, error, count
+
+    def on_step():
+        simulation = sph.Simulation.getCurrent()
+        fluid = simulation.getFluidModel(0)
+        n = fluid.numActiveParticles()
+        velocity = np.asarray(fluid.getFieldBuffer("velocity"))[:n]
+        density = np.asarray(fluid.getFieldBuffer("density"))[:n]
+        rho0 = fluid.getDensity0()
+        clock = sph.TimeManager.getCurrent()
+        steps.append(
+            (
+                time.perf_counter(),
+                clock.getTime(),
+                clock.getTimeStepSize(),
+                simulation.getTimeStep().getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS),
+                float(np.sqrt((velocity.astype(np.float64) ** 2).sum(axis=1).max())),
+                float(np.maximum(density / rho0 - 1.0, 0.0).mean()),
+                n,
+            )
+        )
+
+    base = sph.Exec.SimulatorBase()
+    base.init(useGui=False, sceneFile=str(scene_file), outputDir=str(workdir / "out"))
+    base.setValueFloat(base.STOP_AT, duration)
+    base.setTimeStepCB(on_step)
+    started = time.perf_counter()
+    base.run()
+    finished = time.perf_counter()
+    stamps, times, dts, iterations, speeds, errors, counts = (
+        list(c) for c in zip(*steps, strict=True)
+    )
+    # set-up: scene, fluid sampling and the volume map, before the first step's callback,
+    # less that first step (taken as the median step)
+    step_wall = float(np.median(np.diff(stamps))) if len(stamps) > 1 else 0.0
+    setup = stamps[0] - started - step_wall
+    return _record(
+        code=f"SPlisHSPlasH {metadata.version('pysplishsplash')}",
+        boundary=boundary,
+        configuration=config,
+        particles=counts[-1],
+        simulated=times[-1],
+        run_wall=finished - started - setup,
+        setup=setup,
+        dts=dts,
+        iterations=iterations,
+        speed=max(speeds),
+        errors=errors,
+    )
+
+
+def measure_kapka(particles: int, duration: float) -> dict:
+    """kapka's DFSPH on ``dam_break_box``, SPlisHSPlasH's geometry, at ``particles``."""
+    import numpy as np
+
+    from .scene import load_scene
+    from .simulation import Simulation
+
+    overrides = {
+        "fluid.particle_radius": radius_for(particles),
+        "simulation.duration": duration,
+        "simulation.output_rate": 1.0 / duration,  # two frames: start and end
+    }
+    warm = {**overrides, "fluid.particle_radius": 0.1, "simulation.duration": 0.01}
+    Simulation(load_scene("dam_break_box", warm)).run()  # load the compiled kernels first
+    scene = load_scene("dam_break_box", overrides)
+    started = time.perf_counter()
+    sim = Simulation(scene)
+    sim.compute_initial_density()
+    setup = time.perf_counter() - started
+    dts, iterations, speeds, errors = [], [], [], []
+    rho0 = scene.fluid.rest_density
+
+    def on_step(s):
+        dts.append(s.last_dt)
+        iterations.append(s.solver.diagnostics.get("iterations", 0))
+        speeds.append(float(np.sqrt((s.v.astype(np.float64) ** 2).sum(axis=1).max())))
+        errors.append(float(np.maximum(s.rho / rho0 - 1.0, 0.0).mean()))
+
+    run_started = time.perf_counter()
+    sim.run(on_step=on_step)
+    run_wall = time.perf_counter() - run_started
+    return _record(
+        code="kapka",
+        boundary="Akinci particles",
+        configuration=scene.to_dict(),
+        particles=sim.particle_count,
+        simulated=sim.time,
+        run_wall=run_wall,
+        setup=setup,
+        dts=dts,
+        iterations=iterations,
+        speed=max(speeds),
+        errors=errors,
+    )
+
+
+def _record(
+    *,
+    code,
+    boundary,
+    configuration,
+    particles,
+    simulated,
+    run_wall,
+    setup,
+    dts,
+    iterations,
+    speed,
+    errors,
+) -> dict:
+    import resource
+
+    return {
+        "code": code,
+        "boundary": boundary,
+        "particles": int(particles),
+        "simulated_s": float(simulated),
+        "steps": len(dts),
+        "dt_min": float(min(dts)),
+        "dt_max": float(max(dts)),
+        "iterations_per_step": float(sum(iterations) / len(iterations)),
+        "largest_speed": float(speed),
+        "average_density_error": float(sum(errors) / len(errors)),
+        "setup_s": float(setup),
+        "run_s": float(run_wall),
+        "wall_per_sim_s": float(run_wall / simulated),
+        "wall_per_sim_s_with_setup": float((run_wall + setup) / simulated),
+        "particle_steps_per_s": float(particles * len(dts) / run_wall),
+        "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "configuration": configuration,
+        "machine": f"{platform.machine()}, {platform.python_version()}",
+    }
+
+
+def sanity(row: dict) -> str:
+    """One line that shows whether the run started sound."""
+    return (
+        f"sanity: {row['steps']} steps, dt {row['dt_min']:.2e} to {row['dt_max']:.2e} s, "
+        f"{row['iterations_per_step']:.1f} iterations/step, largest speed "
+        f"{row['largest_speed']:.2f} m/s, average density error "
+        f"{100 * row['average_density_error']:.4f}%"
+    )
+
+
+def figures(row: dict) -> str:
+    return (
+        f"{row['wall_per_sim_s']:7.1f} s per simulated second, "
+        f"{row['wall_per_sim_s_with_setup']:7.1f} s with set-up ({row['setup_s']:.1f} s), "
+        f"{row['particle_steps_per_s'] / 1e6:.2f} M particle-steps/s, "
+        f"peak {row['peak_memory_mb']:.0f} MB"
+    )
+
+
+def run_comparison(sizes: list[int], duration: float, records: Path, child) -> list[dict]:
+    """Print the comparison at every size and append every run's record to ``records``."""
+    print(
+        f"\nSPlisHSPlasH's own dam break ({SCENE}: 1 m^3 block in a 4 x 3 x 1.5 m box), DFSPH "
+        f"at 0.05% average density error, the first {duration:g} s; raw records: {records}"
+    )
+    rows = []
+    for n in sizes:
+        print(f"\n~{n:,} particles (radius {radius_for(n):.4f} m)")
+        kapka = child("bench_splishsplash:measure_kapka", n, duration)
+        runs = [kapka] + [
+            child("bench_splishsplash:measure_splishsplash", n, duration, boundary)
+            for boundary in BOUNDARIES
+        ]
+        for row in runs:
+            row["target"] = n
+            label = f"{row['code']}, {row['boundary']}"
+            print(f"  {label:<32} {row['particles']:>9,} particles  {figures(row)}")
+            print(f"  {'':<32} {sanity(row)}")
+        for row in runs[1:]:
+            ratio = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
+            plain = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
+            verdict = "kapka faster" if ratio < 1 else "kapka SLOWER"
+            print(
+                f"  kapka / SPlisHSPlasH ({row['boundary']}): {ratio:.2f}x with set-up, "
+                f"{plain:.2f}x without ({verdict})"
+            )
+        with open(records, "a") as out:
+            for row in runs:
+                out.write(json.dumps({**row, "recorded": time.strftime("%Y-%m-%d %H:%M")}) + "\n")
+        rows += runs
+    return rows
+
+
+def available() -> bool:
+    try:
+        bundled_scene()
+    except (metadata.PackageNotFoundError, FileNotFoundError):
+        return False
+    return True

@@ -146,8 +146,26 @@ def test_bench_measures_every_registered_solver():
     from kapka.sph.solvers import SOLVERS
 
     args = ["--particles", "3000", "--steps", "3", "--seconds", "0.02", "--no-compile-timing"]
-    run = kapka_cli("bench", *args)
+    run = kapka_cli("bench", *args, "--baseline-seconds", "0")
     assert run.returncode == 0, run.stderr
     for name in SOLVERS:
         assert f"{name.upper():<6}kapka" in run.stdout
     assert "s per simulated second" in run.stdout and "(0 steps" not in run.stdout
+
+
+def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp_path):
+    from kapka import bench_splishsplash
+
+    if not bench_splishsplash.available():
+        pytest.skip("needs pysplishsplash (the bench extra)")
+    records = tmp_path / "records.jsonl"
+    args = ["--particles", "2000", "--steps", "2", "--seconds", "0", "--no-compile-timing"]
+    run = kapka_cli("bench", *args, "--baseline-seconds", "0.02", "--records", str(records))
+    assert run.returncode == 0, run.stderr
+    rows = [json.loads(line) for line in records.read_text().splitlines()]
+    assert [r["boundary"] for r in rows] == ["Akinci particles", "volume maps", "Akinci"]
+    for row in rows:
+        assert row["steps"] >= 4 and row["simulated_s"] >= 0.02 - 1e-9
+        assert 0 < row["dt_min"] <= row["dt_max"] and row["largest_speed"] < 5.0
+        assert row["configuration"]  # what ran, to trace and rerun it
+    assert run.stdout.count("sanity:") == 3

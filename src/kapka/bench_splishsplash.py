@@ -231,18 +231,21 @@ def run_comparison(sizes: list[int], duration: float, records: Path, child) -> l
             print(f"  {label:<32} {row['particles']:>9,} particles  {figures(row)}")
             print(f"  {'':<32} {sanity(row)}")
         for row in runs[1:]:
-            ratio = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
-            plain = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
-            verdict = "kapka faster" if ratio < 1 else "kapka SLOWER"
+            with_setup = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
+            without = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
             print(
-                f"  kapka / SPlisHSPlasH ({row['boundary']}): {ratio:.2f}x with set-up, "
-                f"{plain:.2f}x without ({verdict})"
+                f"  kapka / SPlisHSPlasH ({row['boundary']}) wall time: {_ratio(with_setup)} "
+                f"with set-up, {_ratio(without)} without"
             )
         with open(records, "a") as out:
             for row in runs:
                 out.write(json.dumps({**row, "recorded": time.strftime("%Y-%m-%d %H:%M")}) + "\n")
         rows += runs
     return rows
+
+
+def _ratio(value: float) -> str:
+    return f"{value:.2f}x ({'kapka faster' if value < 1 else 'kapka SLOWER'})"
 
 
 def available() -> bool:

@@ -24,6 +24,10 @@ from pathlib import Path
 SCENE = "DamBreakModel.json"
 BLOCK_VOLUME = 1.0  # m^3, the scene's fluid block
 BOUNDARIES = {"volume maps": 2, "Akinci": 0}  # SPlisHSPlasH's boundaryHandlingMethod
+# WCSPH rows: both codes with the linear EOS p = k (rho/rho0 - 1) of SPlisHSPlasH's bundled
+# WCSPH scene, at the stiffness k >= rho0 (10 sqrt(2 g H))^2 that kapka asks for this 1 m
+# column, so that both reach about 1% average density error
+WCSPH_STIFFNESS = 2.0e6
 
 
 def radius_for(particles: int) -> float:
@@ -39,9 +43,13 @@ def bundled_scene() -> Path:
     raise FileNotFoundError(f"pysplishsplash installs no {SCENE}")
 
 
-def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict:
+def measure_splishsplash(
+    particles: int, duration: float, boundary: str, solver: str = "dfsph"
+) -> dict:
     """SPlisHSPlasH's DamBreakModel at ``particles`` for ``duration`` simulated seconds, run
-    in the current folder (a fresh one: its volume map is built, not loaded from a cache)."""
+    in the current folder (a fresh one: its volume map is built, not loaded from a cache).
+    ``solver`` "wcsph" swaps its DFSPH for its WCSPH at ``WCSPH_STIFFNESS``, its CFL step
+    capped at the acoustic bound 0.4 D / c (its CFL condition has no speed of sound)."""
     import numpy as np
     import pysplishsplash as sph
 
@@ -52,6 +60,11 @@ def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict
     config["boundaryHandlingMethod"] = BOUNDARIES[boundary]
     config["enableVTKExport"] = False
     config["enablePartioExport"] = False
+    if solver == "wcsph":
+        config["simulationMethod"] = 0
+        config["WCSPH"] = {"stiffness": WCSPH_STIFFNESS, "exponent": 1}
+        sound = (WCSPH_STIFFNESS / 1000.0) ** 0.5
+        config["cflMaxTimeStepSize"] = 0.4 * 2 * config["particleRadius"] / sound
     for body in scene["RigidBodies"]:  # its paths are relative to the bundled scene
         body["geometryFile"] = str((source.parent / body["geometryFile"]).resolve())
     workdir = Path.cwd()
@@ -72,7 +85,11 @@ def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict
                 time.perf_counter(),
                 clock.getTime(),
                 clock.getTimeStepSize(),
-                simulation.getTimeStep().getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS),
+                (  # the parameter's id is set once the solver exists
+                    simulation.getTimeStep().getValueInt(sph.TimeStepDFSPH.SOLVER_ITERATIONS)
+                    if solver == "dfsph"
+                    else 0
+                ),
                 float(np.sqrt((velocity.astype(np.float64) ** 2).sum(axis=1).max())),
                 float(np.maximum(density / rho0 - 1.0, 0.0).mean()),
                 n,
@@ -94,7 +111,7 @@ def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict
     step_wall = float(np.median(np.diff(stamps))) if len(stamps) > 1 else 0.0
     setup = stamps[0] - started - step_wall
     return _record(
-        code=f"SPlisHSPlasH {metadata.version('pysplishsplash')}",
+        code=f"SPlisHSPlasH {metadata.version('pysplishsplash')} {solver.upper()}",
         boundary=boundary,
         configuration=config,
         particles=counts[-1],
@@ -108,8 +125,9 @@ def measure_splishsplash(particles: int, duration: float, boundary: str) -> dict
     )
 
 
-def measure_kapka(particles: int, duration: float) -> dict:
-    """kapka's DFSPH on ``dam_break_box``, SPlisHSPlasH's geometry, at ``particles``."""
+def measure_kapka(particles: int, duration: float, solver: str = "dfsph") -> dict:
+    """kapka's ``solver`` on ``dam_break_box``, SPlisHSPlasH's geometry, at ``particles``
+    (WCSPH at ``WCSPH_STIFFNESS``)."""
     import numpy as np
 
     from .scene import load_scene
@@ -119,6 +137,8 @@ def measure_kapka(particles: int, duration: float) -> dict:
         "fluid.particle_radius": radius_for(particles),
         "simulation.duration": duration,
         "simulation.output_rate": 1.0 / duration,  # two frames: start and end
+        "simulation.solver": solver,
+        "fluid.stiffness": WCSPH_STIFFNESS,
     }
     warm = {**overrides, "fluid.particle_radius": 0.1, "simulation.duration": 0.01}
     Simulation(load_scene("dam_break_box", warm)).run()  # load the compiled kernels first
@@ -140,7 +160,7 @@ def measure_kapka(particles: int, duration: float) -> dict:
     sim.run(on_step=on_step)
     run_wall = time.perf_counter() - run_started
     return _record(
-        code="kapka",
+        code=f"kapka {solver.upper()}",
         boundary="Akinci particles",
         configuration=scene.to_dict(),
         particles=sim.particle_count,
@@ -212,35 +232,42 @@ def figures(row: dict) -> str:
 
 
 def run_comparison(sizes: list[int], duration: float, records: Path, child) -> list[dict]:
-    """Print the comparison at every size and append every run's record to ``records``."""
+    """Print the comparison at every size and append every run's record to ``records``:
+    DFSPH for ``duration``, WCSPH for a third of it."""
     print(
-        f"\nSPlisHSPlasH's own dam break ({SCENE}: 1 m^3 block in a 4 x 3 x 1.5 m box), DFSPH "
-        f"at 0.05% average density error, the first {duration:g} s; raw records: {records}"
+        f"\nSPlisHSPlasH's own dam break ({SCENE}: 1 m^3 block in a 4 x 3 x 1.5 m box): DFSPH "
+        f"at 0.05% average density error, the first {duration:g} s; WCSPH, k = "
+        f"{WCSPH_STIFFNESS:g} Pa, the first {duration / 3:g} s; raw records: {records}"
     )
     rows = []
     for n in sizes:
         print(f"\n~{n:,} particles (radius {radius_for(n):.4f} m)")
-        kapka = child("bench_splishsplash:measure_kapka", n, duration)
-        runs = [kapka] + [
-            child("bench_splishsplash:measure_splishsplash", n, duration, boundary)
-            for boundary in BOUNDARIES
-        ]
-        for row in runs:
-            row["target"] = n
-            label = f"{row['code']}, {row['boundary']}"
-            print(f"  {label:<32} {row['particles']:>9,} particles  {figures(row)}")
-            print(f"  {'':<32} {sanity(row)}")
-        for row in runs[1:]:
-            with_setup = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
-            without = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
-            print(
-                f"  kapka / SPlisHSPlasH ({row['boundary']}) wall time: {_ratio(with_setup)} "
-                f"with set-up, {_ratio(without)} without"
-            )
-        with open(records, "a") as out:
+        for solver, seconds, boundaries in (
+            ("dfsph", duration, tuple(BOUNDARIES)),
+            ("wcsph", duration / 3, ("volume maps",)),
+        ):
+            kapka = child("bench_splishsplash:measure_kapka", n, seconds, solver)
+            runs = [kapka] + [
+                child("bench_splishsplash:measure_splishsplash", n, seconds, boundary, solver)
+                for boundary in boundaries
+            ]
             for row in runs:
-                out.write(json.dumps({**row, "recorded": time.strftime("%Y-%m-%d %H:%M")}) + "\n")
-        rows += runs
+                row["target"] = n
+                label = f"{row['code']}, {row['boundary']}"
+                print(f"  {label:<38} {row['particles']:>7,} particles  {figures(row)}")
+                print(f"  {'':<38} {sanity(row)}")
+            for row in runs[1:]:
+                with_setup = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
+                without = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
+                print(
+                    f"  {solver.upper()} kapka / SPlisHSPlasH ({row['boundary']}) wall time: "
+                    f"{_ratio(with_setup)} with set-up, {_ratio(without)} without"
+                )
+            with open(records, "a") as out:
+                for row in runs:
+                    stamp = time.strftime("%Y-%m-%d %H:%M")
+                    out.write(json.dumps({**row, "recorded": stamp}) + "\n")
+            rows += runs
     return rows
 
 

@@ -232,23 +232,19 @@ def figures(row: dict) -> str:
 
 
 def run_comparison(sizes: list[int], duration: float, records: Path, child) -> list[dict]:
-    """Print the comparison at every size and append every run's record to ``records``:
-    DFSPH for ``duration``, WCSPH for a third of it."""
+    """Print the comparison at every size and append every run's record to ``records``."""
     print(
         f"\nSPlisHSPlasH's own dam break ({SCENE}: 1 m^3 block in a 4 x 3 x 1.5 m box): DFSPH "
-        f"at 0.05% average density error, the first {duration:g} s; WCSPH, k = "
-        f"{WCSPH_STIFFNESS:g} Pa, the first {duration / 3:g} s; raw records: {records}"
+        f"at 0.05% average density error and WCSPH at k = {WCSPH_STIFFNESS:g} Pa, the first "
+        f"{duration:g} s; raw records: {records}"
     )
     rows = []
     for n in sizes:
         print(f"\n~{n:,} particles (radius {radius_for(n):.4f} m)")
-        for solver, seconds, boundaries in (
-            ("dfsph", duration, tuple(BOUNDARIES)),
-            ("wcsph", duration / 3, ("volume maps",)),
-        ):
-            kapka = child("bench_splishsplash:measure_kapka", n, seconds, solver)
+        for solver, boundaries in (("dfsph", tuple(BOUNDARIES)), ("wcsph", ("volume maps",))):
+            kapka = child("bench_splishsplash:measure_kapka", n, duration, solver)
             runs = [kapka] + [
-                child("bench_splishsplash:measure_splishsplash", n, seconds, boundary, solver)
+                child("bench_splishsplash:measure_splishsplash", n, duration, boundary, solver)
                 for boundary in boundaries
             ]
             for row in runs:

@@ -90,4 +90,9 @@ def test_counting_sort_groups_cells_in_order():
     gather_rows(x, order, sorted_x)
     cell = np.floor(sorted_x[:, 0] / 0.1) * geometry.dims[1] + np.floor(sorted_x[:, 1] / 0.1)
     assert np.all(np.diff(cell) >= 0)
+    assert np.all(np.diff(order)[np.diff(cell) == 0] > 0)  # a cell keeps the points' order
     assert start[-1] == 500 and OUTSIDE == -1
+    counts = np.bincount(cell.astype(int), minlength=geometry.cell_count)
+    np.testing.assert_array_equal(np.diff(start), counts)
+    again = search.sort(x)  # the buffers are reused: the same answer again
+    np.testing.assert_array_equal(again[1], order)

@@ -71,26 +71,28 @@ def cell_indices(x, origin, inv_cell, dims, out):
 
 
 @njit(cache=True)
-def counting_sort(cells, cell_count):
-    """Order that groups particles by cell, and cell_start: cell c holds
-    order[start[c]:start[c + 1]]."""
-    start = np.zeros(cell_count + 1, np.int64)
+def counting_sort(cells, start, order):
+    """Fill ``order`` (one entry per cell index of ``cells``) so that it groups the particles
+    by cell, in their order within a cell, and ``start`` (cell count + 1 entries): cell c
+    holds order[start[c]:start[c + 1]]. Both are caller's buffers, reused step after step
+    (a new 6 MB ``start`` a step cost the 30k dam break of SPlisHSPlasH's box 2 ms)."""
+    cell_count = start.shape[0] - 1
+    start[:] = 0
     for i in range(cells.shape[0]):
-        start[cells[i] + 1] += 1
-    for c in range(cell_count):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(cells.shape[0], np.int64)
-    for i in range(cells.shape[0]):
+        start[cells[i]] += 1
+    for c in range(1, cell_count):  # start[c]: the end of cell c
+        start[c] += start[c - 1]
+    for i in range(cells.shape[0] - 1, -1, -1):  # backwards: start[c] ends at its begin
         c = cells[i]
-        order[fill[c]] = i
-        fill[c] += 1
-    return order, start
+        start[c] -= 1
+        order[start[c]] = i
+    start[cell_count] = cells.shape[0]
 
 
 @njit(cache=True, parallel=True)
-def build_neighbour_lists(xq, xs, cell_start, origin, inv_cell, dims, h, nbr, count):
-    """Neighbours within h of each query point xq[i] among the sorted points xs.
+def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count):
+    """Neighbours within h of the query points xq[i], i in ``queries``, among the sorted
+    points xs.
 
     Writes up to nbr.shape[1] indices into nbr[i] and the true neighbour count into count[i];
     the caller grows nbr and calls again if count.max() exceeds the capacity. A point of xs at
@@ -100,7 +102,8 @@ def build_neighbour_lists(xq, xs, cell_start, origin, inv_cell, dims, h, nbr, co
     capacity = nbr.shape[1]
     h2 = h * h
     reach = CELLS_PER_SUPPORT
-    for i in prange(xq.shape[0]):
+    for m in prange(queries.shape[0]):
+        i = queries[m]
         px = xq[i, 0]
         py = xq[i, 1]
         pz = xq[i, 2]
@@ -137,6 +140,23 @@ def gather_rows(src, order, dst):
             dst[i, c] = src[order[i], c]
 
 
+def cells_within_reach(geometry: GridGeometry, x: np.ndarray) -> np.ndarray:
+    """Mask over the cells of ``geometry``: true for the cells whose queries scan a cell
+    holding a point of ``x`` (within CELLS_PER_SUPPORT cells along every axis), so that a
+    query point in any other cell has no neighbour among ``x``."""
+    cells = np.empty(x.shape[0], np.int64)
+    cell_indices(x, geometry.origin, 1.0 / geometry.cell_size, geometry.dims, cells)
+    dims = geometry.dims
+    occupied = np.stack(np.unravel_index(np.unique(cells[cells != OUTSIDE]), dims), axis=1)
+    reach = np.arange(-CELLS_PER_SUPPORT, CELLS_PER_SUPPORT + 1)
+    offsets = np.stack(np.meshgrid(reach, reach, reach if dims[2] > 1 else [0]), -1)
+    mask = np.zeros(geometry.cell_count, bool)
+    for offset in offsets.reshape(-1, 3):
+        coords = np.clip(occupied + offset, 0, dims - 1)
+        mask[np.ravel_multi_index(coords.T, dims)] = True
+    return mask
+
+
 class NeighbourSearch:
     """Neighbour lists within radius h of one point set against a sorted point set."""
 
@@ -146,34 +166,45 @@ class NeighbourSearch:
         self.capacity = capacity
         self._inv_cell = 1.0 / geometry.cell_size
         self._nbr = np.empty((0, capacity), np.int32)
+        self._start = np.empty(0, np.int64)
 
     def sort(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Cell of each point; returns (inside mask, order of the inside points, cell_start)."""
+        """Cell of each point; returns (inside mask, order of the inside points, cell_start).
+
+        ``cell_start`` is a buffer of this search, valid until its next sort."""
         g = self.geometry
         cells = np.empty(x.shape[0], np.int64)
         cell_indices(x, g.origin, self._inv_cell, g.dims, cells)
         inside = cells != OUTSIDE
         if not inside.all():
             cells = cells[inside]
-        order, start = counting_sort(cells, g.cell_count)
-        return inside, order, start
+        if self._start.shape[0] != g.cell_count + 1:
+            self._start = np.empty(g.cell_count + 1, np.int64)
+        order = np.empty(cells.shape[0], np.int64)
+        counting_sort(cells, self._start, order)
+        return inside, order, self._start
 
     def neighbours(
-        self, xq: np.ndarray, xs: np.ndarray, cell_start: np.ndarray
+        self, xq: np.ndarray, xs: np.ndarray, cell_start: np.ndarray, queries=None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(nbr, count): indices into xs of the points within h of every point of xq.
+        """(nbr, count): indices into xs of the points within h of every point of xq, or of
+        the points ``queries`` (indices into xq) only, the others getting count 0.
 
         The index buffer is reused between calls: nbr is valid until the next call.
         """
         g = self.geometry
         n = xq.shape[0]
-        count = np.empty(n, np.int32)
+        if queries is None:
+            queries = np.arange(n)
+            count = np.empty(n, np.int32)
+        else:
+            count = np.zeros(n, np.int32)
         while True:
             if self._nbr.shape[0] < n or self._nbr.shape[1] != self.capacity:
                 self._nbr = np.empty((n, self.capacity), np.int32)
             nbr = self._nbr[:n]
             build_neighbour_lists(
-                xq, xs, cell_start, g.origin, self._inv_cell, g.dims, self.h, nbr, count
+                xq, queries, xs, cell_start, g.origin, self._inv_cell, g.dims, self.h, nbr, count
             )
             most = int(count.max()) if count.size else 0
             if most <= self.capacity:

@@ -24,7 +24,7 @@ makes that flat-wall density exact, the boundary contribution scaling gamma of G
 import numpy as np
 from numba import njit, prange
 
-from ..grid import GridGeometry, NeighbourSearch
+from ..grid import GridGeometry, NeighbourSearch, cell_indices, cells_within_reach
 from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
 from ..material import Material
 from ..viscosity import monaghan_pair
@@ -57,10 +57,19 @@ class Akinci2012:
         self.nbr = np.empty((0, 1), np.int32)
         self.count = np.zeros(0, np.int32)
         self.near = np.zeros(0, np.int64)  # the fluid particles with a wall neighbour
+        # the cells from which a query can reach a wall particle: only fluid particles in
+        # them search the walls (a sixth of them in the 30k dam break of SPlisHSPlasH's box)
+        self._reach = cells_within_reach(geometry, self.x)
+        self._cells = np.zeros(0, np.int64)
 
     def find_neighbours(self, x: np.ndarray) -> None:
         """Wall neighbours of every fluid particle (call after each sort of the fluid)."""
-        self.nbr, self.count = self.search.neighbours(x, self.x, self._start)
+        g = self.search.geometry
+        if self._cells.shape[0] != x.shape[0]:
+            self._cells = np.empty(x.shape[0], np.int64)
+        cell_indices(x, g.origin, 1.0 / g.cell_size, g.dims, self._cells)
+        queries = np.flatnonzero(self._reach[self._cells])
+        self.nbr, self.count = self.search.neighbours(x, self.x, self._start, queries)
         self.near = np.flatnonzero(self.count)
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:

@@ -103,6 +103,12 @@ def test_gravity_is_a_size_along_minus_y_or_a_vector():
     assert load_scene("cube", {"gravity": [1.0, -9.0, 0.5]}).gravity_vector == (1.0, -9.0, 0.5)
     flat = load_scene("dam_break_2d", {"gravity": [2, -9]})
     assert flat.gravity_vector == (2.0, -9.0, 0.0)
+    cube = load_scene("cube")  # a 0.6 x 0.8 x 0.6 m box
+    assert (cube.gravity_size, cube.fall_height()) == (9.81, 0.8)
+    tilted = load_scene("cube", {"gravity": [3.0, -4.0, 0.0]})
+    assert tilted.gravity_size == pytest.approx(5.0)
+    assert tilted.fall_height() == pytest.approx(0.6 * 0.6 + 0.8 * 0.8)
+    assert load_scene("droplet").fall_height() == 0.0  # no gravity
 
 
 def test_bad_toml_file_names_the_file(tmp_path):

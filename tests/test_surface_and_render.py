@@ -207,3 +207,14 @@ def test_fast_2d_recording_renders_in_real_time_at_most_60_fps(tmp_path):
     assert next(reader)["fps"] == pytest.approx(50.0)
     pictures = [np.frombuffer(f, np.uint8).reshape(180, 320, 3) for f in reader]
     assert len(pictures) == 3 and all(fluid_mask(p).mean() > 0.01 for p in pictures)
+
+
+def test_recording_with_a_gravity_vector_renders(tmp_path):
+    """The default speed range is the fall along the gravity vector."""
+    tilted = tmp_path / "tilted.nk"
+    scene = kapka.load_scene("dam_break_2d", {"simulation.duration": 0.004, "gravity": [3, -4]})
+    kapka.simulate(scene, tilted)
+    out = tmp_path / "tilted.png"
+    run = kapka_cli("render", str(tilted), "--frame", "1", "-o", str(out), "--width", "320")
+    assert run.returncode == 0, run.stderr
+    assert out.stat().st_size > 0

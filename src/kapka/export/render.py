@@ -169,12 +169,11 @@ class Renderer:
         return view.height / (2 * distance * tan_half)
 
     def _default_range(self, frames: range | None) -> tuple[float, float]:
-        """Speed: 0 to sqrt(2 g H), the speed of a fall through the container's height H;
+        """Speed: 0 to sqrt(2 |g| H), the speed of a fall through the container (H along g);
         otherwise the 1st to 99th percentile over up to 20 of the frames to be drawn."""
         scene, view = self.recording.scene, self.view
-        if view.colour_by == "speed" and scene.gravity > 0:
-            height = scene.container.max[1] - scene.container.min[1]
-            return 0.0, math.sqrt(2 * scene.gravity * height)
+        if view.colour_by == "speed" and scene.gravity_size > 0:
+            return 0.0, math.sqrt(2 * scene.gravity_size * scene.fall_height())
         frames = frames if frames is not None else range(len(self.recording))
         picks = frames[:: max(1, len(frames) // 20)]
         values = np.concatenate([self._values(read_particles(self.recording, i)) for i in picks])

@@ -145,7 +145,7 @@ class SimulateTab:
                 value = float(_value(scene, key))
                 handle.step, handle.precision = _step_and_precision(value)
                 handle.value = value
-            self.gravity.value = scene.gravity > 0
+            self.gravity.value = scene.gravity_size > 0
             self.solver.value = scene.simulation.solver
         finally:
             self._filling = False
@@ -177,7 +177,7 @@ class SimulateTab:
             items.append(f"simulation.solver={self.solver.value}")
         if not self.gravity.value:
             items.append("gravity=0.0")
-        elif self.scene is not None and self.scene.gravity == 0:
+        elif self.scene is not None and self.scene.gravity_size == 0:
             items.append("gravity=9.81")
         return items
 

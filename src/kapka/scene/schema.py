@@ -174,6 +174,23 @@ class Scene:
             return tuple(float(g) for g in [*self.gravity, 0.0, 0.0][:3])
         return (0.0, -self.gravity, 0.0)
 
+    @property
+    def gravity_size(self) -> float:
+        """|g| (m/s^2)."""
+        return math.sqrt(sum(g * g for g in self.gravity_vector))
+
+    def fall_height(self) -> float:
+        """The container's extent along gravity (m): the height a fall through it spans; 0
+        without gravity."""
+        size = self.gravity_size
+        if size == 0:
+            return 0.0
+        c = self.container
+        return sum(
+            abs(g / size) * (hi - lo)
+            for g, lo, hi in zip(self.gravity_vector[: self.dimension], c.min, c.max, strict=True)
+        )
+
     def probe_names(self) -> list[str]:
         """Column names of the probes: their name, else kind and number."""
         return [p.name or f"{p.kind}_{i}" for i, p in enumerate(self.probes)]

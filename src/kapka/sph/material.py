@@ -20,10 +20,6 @@ class Material(NamedTuple):
     sigma: float
     dimension: int
 
-    @property
-    def gravity(self) -> tuple[float, float, float]:
-        return (self.gravity_x, self.gravity_y, self.gravity_z)
-
     def with_gravity(self, gravity) -> "Material":
         """The same constants under another gravity vector."""
         gx, gy, gz = gravity

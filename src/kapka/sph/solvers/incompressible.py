@@ -35,11 +35,8 @@ class IncompressibleSolver(Solver):
         fall through the container, sqrt(v0^2 + 2 |g| H), and at least 10 m/s."""
         scene = self.sim.scene
         v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
-        g = np.asarray(self.sim.gravity_vector, float)
-        gravity = math.sqrt(float(g @ g))
-        extent = np.asarray(scene.container.max, float) - np.asarray(scene.container.min, float)
-        height = float(np.abs(g[: len(extent)] / gravity) @ extent) if gravity > 0 else 0.0
-        limit = 10.0 * max(math.sqrt(v0**2 + 2.0 * gravity * height), 1.0)
+        fall = 2.0 * scene.gravity_size * scene.fall_height()
+        limit = 10.0 * max(math.sqrt(v0**2 + fall), 1.0)
         return limit, "ten times what a fall through the container reaches"
 
     def likely_cause(self, trouble: str) -> str:

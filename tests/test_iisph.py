@@ -1,6 +1,7 @@
 """IISPH (Ihmsen et al. 2014): the pressure system's diagonal, its solve, its pressures."""
 
 import numpy as np
+import pytest
 from helpers import compressed_blob
 
 import kapka
@@ -44,13 +45,18 @@ def test_pressure_solve_reaches_its_tolerance_on_a_compressed_block():
     assert sim.p.max() > 0 and sim.p.min() >= 0
 
 
-def test_column_at_rest_has_the_hydrostatic_pressure():
-    """2D column 0.4 m deep at rest: time-averaged pressure of the particles two spacings or
-    more from the side walls, in layers one spacing tall, within 5% of rho0 g H of
-    rho0 g (H - y) from the fourth layer above the floor up to two layers below the surface.
-    (Akinci's wall term pushes the layers next to a wall with their own pressure alone: the
-    floor layer reads 1.7 times its pressure, a boundary matter, not IISPH's.)"""
-    scene = kapka.load_scene("hydrostatic", {"simulation.solver": "iisph"})
+def layer_errors(radius: float, max_error: float) -> np.ndarray:
+    """2D column 0.4 m deep at rest under IISPH: the time-averaged pressure of the particles
+    two spacings or more from the side walls, in layers one spacing tall from the fourth
+    layer above the floor up to two layers below the surface, minus rho0 g (H - y), over
+    rho0 g H. (Akinci's wall term pushes the layers next to a wall with their own pressure
+    alone: the floor layer reads 1.7 times its pressure, a boundary matter, not IISPH's.)"""
+    overrides = {
+        "simulation.solver": "iisph",
+        "fluid.particle_radius": radius,
+        "iisph.max_error": max_error,
+    }
+    scene = kapka.load_scene("hydrostatic", overrides)
     rho0, g, fill, s = scene.fluid.rest_density, scene.gravity, 0.4, scene.spacing
     samples = []
     kapka.simulate(
@@ -66,7 +72,25 @@ def test_column_at_rest_has_the_hydrostatic_pressure():
     width = scene.blocks[0].max[0]
     interior = (x[:, 0] > 2 * s) & (x[:, 0] < width - 2 * s)
     y = x[:, 1]
+    errors = []
     for lower in np.arange(3 * s, fill - 2 * s, s):
         inside = interior & (y >= lower) & (y < lower + s)
         exact = rho0 * g * (fill - y[inside].mean())
-        assert abs(p[inside].mean() - exact) < 0.05 * rho0 * g * fill, f"y = {lower:.3f}"
+        errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
+    return np.array(errors)
+
+
+def test_column_at_rest_has_the_hydrostatic_pressure():
+    """At the default tolerance (0.1%) and 40 layers: every layer within 5% of rho0 g H."""
+    errors = layer_errors(0.005, 1e-3)
+    assert errors.max() < 0.05, f"{100 * errors.max():.2f}%"
+
+
+@pytest.mark.slow
+def test_hydrostatic_pressure_converges_with_resolution():
+    """20 and 40 layers at 0.01% tolerance: the largest and the mean layer error shrink
+    (measured: 5.4% -> 4.1% and 1.6% -> 0.7%); at 0.1% the pressure of 80 layers is not
+    converged (see the manual), so the resolution study runs at the tighter tolerance."""
+    coarse, fine = layer_errors(0.01, 1e-4), layer_errors(0.005, 1e-4)
+    assert fine.max() < coarse.max() and fine.mean() < coarse.mean()
+    assert fine.max() < 0.05

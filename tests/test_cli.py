@@ -175,3 +175,16 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
         assert 0 < row["dt_min"] <= row["dt_max"] and row["largest_speed"] < 5.0
         assert row["configuration"]  # what ran, to trace and rerun it
     assert run.stdout.count("sanity:") == 5
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["--particles", "0"], "--particles must be at least 100"),
+        (["--steps", "0"], "--steps at least 1"),
+        (["--seconds", "-1"], "--seconds and --baseline-seconds must be"),
+        (["--records", "/no/such/folder/records.jsonl"], "cannot write"),
+    ],
+)
+def test_bad_bench_options_are_one_line_errors(args, fragment):
+    assert_one_line_error(kapka_cli("bench", "--no-compile-timing", *args), fragment)

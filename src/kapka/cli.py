@@ -647,6 +647,16 @@ def cmd_validate(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import run_benchmark
 
+    if min(args.particles) < 100 or args.steps < 1:
+        raise UserError("--particles must be at least 100 and --steps at least 1")
+    if args.seconds < 0 or args.baseline_seconds < 0:
+        raise UserError("--seconds and --baseline-seconds must be 0 (skip) or positive")
+    if args.baseline_seconds > 0:
+        try:  # fail now, not after the first measurements
+            with open(args.records, "a"):
+                pass
+        except OSError as exc:
+            raise UserError(f"--records {args.records}: cannot write: {exc.strerror}") from None
     run_benchmark(
         args.particles,
         args.steps,

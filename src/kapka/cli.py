@@ -485,6 +485,7 @@ def _print_summary(scene, stats, output: Path, wall: float) -> None:
 
 def cmd_info(args) -> int:
     from .recording import Recording, RecordingError
+    from .scene.schema import Settings
 
     try:
         with Recording.open(args.file) as rec:
@@ -529,7 +530,7 @@ def cmd_info(args) -> int:
         if key in fluid:
             rows.append((f"fluid.{key}", f"{fluid[key]:g}"))
     settings = scene.get("simulation", {})
-    rows.append(("simulation.solver", settings.get("solver", "wcsph")))
+    rows.append(("simulation.solver", settings.get("solver", Settings().solver)))
     rows.append(("simulation.duration", f"{settings.get('duration', 0):g} s"))
     if "output_rate" in settings:  # the frame rate exports and movies play at
         rows.append(("simulation.output_rate", f"{settings['output_rate']:g} frames/s"))

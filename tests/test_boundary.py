@@ -1,5 +1,5 @@
-"""The boundary module (Akinci et al. 2012): wall sampling, volumes, the wall scale and the
-wall's push and friction."""
+"""The boundary methods: Akinci's wall sampling, volumes and wall scale, and what every method
+must do (densities at rest, sums pointing into the wall, the wall's push and friction)."""
 
 import numpy as np
 import pytest
@@ -33,12 +33,13 @@ def test_solid_box_is_a_shell_of_its_layers(dimension):
     assert ((points > 0) & (points < 0.6)).all()
 
 
-def resting_layer(dimension):
+def resting_layer(dimension, method="akinci2012"):
     """A fluid 8 layers deep on the floor of a wide container, without gravity."""
     d = dimension
     return kapka.load_scene(
         "hydrostatic",
         {
+            "walls.method": method,
             "dimension": d,
             "gravity": 0.0,
             "container.min": [0.0] * d,
@@ -69,8 +70,22 @@ def test_fluid_on_a_flat_wall_starts_at_its_rest_density(dimension, excess):
     np.testing.assert_allclose(unscaled / rho0 - 1, excess, atol=0.002)
 
 
-def test_boundary_sums_point_into_the_wall_and_reach_only_near_it():
-    sim = kapka.Simulation(resting_layer(3))
+@pytest.mark.parametrize("method", list(BOUNDARIES))
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_the_first_two_rows_on_a_flat_wall_start_at_the_rest_density(method, dimension):
+    sim = kapka.Simulation(resting_layer(dimension, method))
+    sim.compute_initial_density()
+    x, s = sim.x[:, :dimension], sim.diameter
+    lateral = np.delete(np.arange(dimension), 1)
+    far = (np.abs(x[:, lateral] - 0.2) < 0.2 - 2 * sim.h).all(axis=1)
+    rows = far & (x[:, 1] < 2 * s)
+    assert rows.sum() > 6
+    np.testing.assert_allclose(sim.rho[rows], sim.material.rest_density, rtol=1e-4)
+
+
+@pytest.mark.parametrize("method", list(BOUNDARIES))
+def test_boundary_sums_point_into_the_wall_and_reach_only_near_it(method):
+    sim = kapka.Simulation(resting_layer(3, method))
     sim.find_neighbours()
     n = sim.particle_count
     volume, gradient = np.zeros(n), np.zeros((n, 3))
@@ -87,8 +102,9 @@ def test_boundary_sums_point_into_the_wall_and_reach_only_near_it():
     np.testing.assert_allclose(plain[near], volume[near], rtol=1e-12)
 
 
-def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding():
-    scene = resting_layer(3)
+@pytest.mark.parametrize("method", list(BOUNDARIES))
+def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding(method):
+    scene = resting_layer(3, method)
     scene.walls.viscosity = 0.01
     sim = kapka.Simulation(scene)
     sim.find_neighbours()
@@ -111,7 +127,9 @@ def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding():
 
 
 def test_boundary_methods_are_chosen_by_the_scene():
-    assert set(BOUNDARIES) == {"akinci2012"}
-    assert kapka.load_scene("cube").walls.method == "akinci2012"
+    assert set(BOUNDARIES) == {"akinci2012", "koschier2017"}
+    assert kapka.load_scene("cube").walls.method == "koschier2017"
+    sim = kapka.Simulation(kapka.load_scene("cube", {"walls.method": "akinci2012"}))
+    assert type(sim.boundary).__name__ == "Akinci2012"
     with pytest.raises(kapka.SceneError, match="walls.method: 'nothing' is not one of"):
         kapka.load_scene("cube", {"walls.method": "nothing"})

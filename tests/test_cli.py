@@ -164,10 +164,10 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
     assert run.returncode == 0, run.stderr
     rows = [json.loads(line) for line in records.read_text().splitlines()]
     assert [(r["code"].split()[-1], r["boundary"]) for r in rows] == [
-        ("DFSPH", "Akinci particles"),
+        ("DFSPH", "density map"),
         ("DFSPH", "volume maps"),
         ("DFSPH", "Akinci"),
-        ("WCSPH", "Akinci particles"),
+        ("WCSPH", "density map"),
         ("WCSPH", "volume maps"),
     ]
     for row in rows:

@@ -12,7 +12,7 @@ def prepared(dimension=3):
     sim = kapka.Simulation(compressed_blob(dimension, "dfsph"))
     sim.find_neighbours()
     sim.solver.prepare()
-    return sim, (sim.nbr, sim.count, sim.solver.grad, sim.solver.wall_grad)
+    return sim, sim.solver.pair_terms
 
 
 @pytest.mark.parametrize("dimension", [2, 3])

@@ -40,7 +40,7 @@ def test_round_trip_matches_the_frames_simulated(tmp_path, tiny_cube):
             info.completed and info.particles == 216 and info.simulated_time == pytest.approx(0.1)
         )
         assert info.summary["steps"] == stats.steps
-        assert rec.boundary.shape[1] == 3 and len(rec.boundary) > 0
+        assert rec.boundary.shape == (0, 3)  # the default walls have no particles
         assert rec.particle_fields == ["id", "position", "velocity", "density", "pressure"]
         assert "iterations" not in rec.frame_columns  # WCSPH iterates nothing
 

@@ -139,4 +139,6 @@ def test_obstacles_displace_fluid_and_become_walls():
     scene = load_scene("dam_break_2d", {"obstacles": [{"min": [0.02, 0.0], "max": [0.04, 0.03]}]})
     sim = kapka.Simulation(scene)
     assert sim.particle_count < plain.particle_count
-    assert sim.boundary_x.shape[0] > plain.boundary_x.shape[0]
+    for s in (sim, plain):
+        s.find_neighbours()
+    assert (sim.boundary.count > 0).sum() > (plain.boundary.count > 0).sum()  # walls act there

@@ -11,6 +11,7 @@ from kapka.sph.time_step import stable_time_step
 
 
 def test_particle_leaving_the_domain_is_removed_and_counted(tmp_path, tiny_cube):
+    tiny_cube.walls.method = "akinci2012"  # the density map would put it back in the box
     sim = kapka.Simulation(tiny_cube)
     n = sim.particle_count
     sim.x[0] = [5.0, 5.0, 5.0]  # far outside the container and its walls

@@ -215,6 +215,7 @@ class Simulation:
     def find_neighbours(self) -> None:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
+        self.boundary.keep_inside(self.x, self.v)
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             lost = int((~inside).sum())

@@ -128,15 +128,18 @@ class Settings:
 
 @dataclass
 class Walls:
-    """Boundary particles of the container and obstacles (Akinci et al. 2012)."""
+    """How the container and the obstacles act on the fluid (kapka.sph.boundary)."""
 
     method: str = setting(
-        "akinci2012",
+        "koschier2017",
         "",
-        "boundary method: akinci2012 (boundary particles, Akinci et al. 2012)",
+        "boundary method: koschier2017 (the solids' kernel integral, a density map, Koschier "
+        "& Bender 2017) or akinci2012 (boundary particles, Akinci et al. 2012)",
         choices=tuple(BOUNDARIES),
     )
-    layers: int = setting(2, "", "layers of boundary particles in a wall", low=1, high=4)
+    layers: int = setting(
+        2, "", "layers of boundary particles in a wall (akinci2012)", low=1, high=4
+    )
     viscosity: float = setting(0.0, "m^2/s", "wall friction (0 = free slip)", low=0.0, high=1.5)
 
 

@@ -3,9 +3,11 @@
 A boundary method is a class built from the scene, the neighbour grid and the fluid's
 constants, with
 
-- ``x``: its particle positions (recorded for the viewers), ``find_neighbours(x)`` after every
-  sort of the fluid particles, and ``count``: per fluid particle, how many of its wall
-  neighbours act on it (0 far from every wall);
+- ``x``: its particle positions (recorded for the viewers; none for a density map),
+  ``find_neighbours(x)`` after every sort of the fluid particles, and ``count``: per fluid
+  particle, how many of its wall neighbours act on it (0 far from every wall);
+- ``keep_inside(x, v)`` before every sort: puts back any fluid particle that entered a solid
+  (where the method needs it);
 - ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
 - ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
   incompressible solvers' pressure terms;
@@ -20,5 +22,6 @@ Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks it.
 """
 
 from .akinci2012 import Akinci2012
+from .koschier2017 import Koschier2017
 
-BOUNDARIES = {"akinci2012": Akinci2012}
+BOUNDARIES = {"akinci2012": Akinci2012, "koschier2017": Koschier2017}

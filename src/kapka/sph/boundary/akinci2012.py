@@ -25,10 +25,10 @@ import numpy as np
 from numba import njit, prange
 
 from ..grid import GridGeometry, NeighbourSearch, cell_indices, cells_within_reach
-from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
+from ..kernels import kernel_grad_factor, kernel_w
 from ..material import Material
 from ..viscosity import monaghan_pair
-from .sampling import container_walls, solid_box
+from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid_box
 
 
 class Akinci2012:
@@ -71,6 +71,9 @@ class Akinci2012:
         queries = np.flatnonzero(self._reach[self._cells])
         self.nbr, self.count = self.search.neighbours(x, self.x, self._start, queries)
         self.near = np.flatnonzero(self.count)
+
+    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Nothing to do: the boundary particles' pressure keeps the fluid out."""
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
         """out_i = sum_b V_b W_ib (float64), written where count_i > 0 only."""
@@ -190,25 +193,9 @@ def wall_scale(
     y = (k + 1/2) D; the fluid particle probed sits in the first row, the wall particle whose
     Akinci volume stands for all of them in the middle of the first layer.
     """
-    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
-    reach = int(np.ceil(h / diameter)) + 1
-    lateral = np.arange(-2 * reach, 2 * reach + 1) * diameter
     wall_rows = -(np.arange(layers) + 0.5) * diameter
-    fluid_rows = (np.arange(reach + 1) + 0.5) * diameter
-
-    def points(rows):
-        axes = [lateral, rows] + [lateral] * (dimension - 2)
-        mesh = np.meshgrid(*axes, indexing="ij")
-        return np.stack([m.ravel() for m in mesh], axis=1)
-
-    def kernel_sum(cloud, at):
-        r = np.linalg.norm(cloud - at, axis=1)
-        return sum(kernel_w(float(ri), inv_h, sigma) for ri in r if ri < h)
-
-    wall, fluid = points(wall_rows), points(fluid_rows)
-    probe = np.zeros(dimension)
-    probe[1] = 0.5 * diameter
-    wall_volume = 1.0 / kernel_sum(wall, -probe)
-    fluid_part = fluid_volume * kernel_sum(fluid, probe)
-    wall_part = wall_volume * kernel_sum(wall, probe)
+    probe = 0.5 * diameter
+    wall_volume = 1.0 / lattice_rows_sum(dimension, diameter, h, wall_rows, -probe)
+    fluid_part = fluid_volume * half_lattice_sum(dimension, diameter, h)
+    wall_part = wall_volume * lattice_rows_sum(dimension, diameter, h, wall_rows, probe)
     return (1.0 - fluid_part) / wall_part

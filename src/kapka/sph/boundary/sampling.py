@@ -1,9 +1,53 @@
-"""Boundary particles on the fluid's lattice: the container's walls and solid boxes.
-
-Shared by every boundary method that samples its solids with particles.
+"""Boundary particles on the fluid's lattice (the container's walls and solid boxes), and the
+kernel sums over lattice rows next to a flat wall with which the boundary methods make a fluid
+at rest on its lattice start at its rest density.
 """
 
 import numpy as np
+
+from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
+
+
+def _offsets_to_rows(dimension: int, diameter: float, h: float, rows, height: float):
+    """x_0 - x_j for the lattice points x_j within h in the rows y = ``rows`` (spacing
+    ``diameter`` along the other axes) from x_0 = (0, height, 0), and their lengths."""
+    reach = int(np.ceil(h / diameter)) + 1
+    lateral = np.arange(-2 * reach, 2 * reach + 1) * diameter
+    mesh = np.meshgrid(*([lateral, np.asarray(rows)] + [lateral] * (dimension - 2)), indexing="ij")
+    offsets = -np.stack([m.ravel() for m in mesh], axis=1)
+    offsets[:, 1] += height
+    r = np.linalg.norm(offsets, axis=1)
+    return offsets[r < h], r[r < h]
+
+
+def lattice_rows_sum(dimension: int, diameter: float, h: float, rows, height: float) -> float:
+    """sum_j W(x_0 - x_j) over the lattice rows y = ``rows`` from x_0 = (0, height, 0)."""
+    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
+    _, r = _offsets_to_rows(dimension, diameter, h, rows, height)
+    return sum(kernel_w(float(ri), inv_h, sigma) for ri in r)
+
+
+def lattice_rows_moment(
+    dimension: int, diameter: float, h: float, rows, height: float, power: int
+) -> float:
+    """sum_j g_j dy_j^power over the same points, grad W(x_0 - x_j) = g_j (x_0 - x_j): the y
+    component of sum_j grad W for power 1, the yy component of sum_j grad W (x_0 - x_j)^T
+    for power 2."""
+    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
+    offsets, r = _offsets_to_rows(dimension, diameter, h, rows, height)
+    factors = [kernel_grad_factor(float(ri), inv_h, sigma) for ri in r]
+    return float(np.dot(factors, offsets[:, 1] ** power))
+
+
+def fluid_rows(diameter: float, h: float) -> np.ndarray:
+    """The heights y = (k + 1/2) D of a fluid lattice's rows on a flat wall at y = 0, as far as
+    a particle of the first row reaches and one more."""
+    return (np.arange(int(np.ceil(h / diameter)) + 2) + 0.5) * diameter
+
+
+def half_lattice_sum(dimension: int, diameter: float, h: float) -> float:
+    """The fluid's kernel sum at a particle of its first lattice row next to a flat wall."""
+    return lattice_rows_sum(dimension, diameter, h, fluid_rows(diameter, h), 0.5 * diameter)
 
 
 def _axis_coords(lo: float, hi: float, spacing: float, layers: int) -> tuple[np.ndarray, int]:

@@ -33,10 +33,11 @@ import numpy as np
 from numba import njit, prange
 
 from ..fields import Field
+from ..kernels import kernel_grad_factor
 from ..material import Material
 from ..setting import setting
 from .incompressible import IncompressibleSolver
-from .pressure_terms import apply_kappa, velocity_divergence
+from .pressure_terms import apply_kappa
 
 MIN_ITERATIONS = 2  # as SPlisHSPlasH's minIterations
 RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 2014, Sec. 3.2)
@@ -68,13 +69,35 @@ class DFSPHSettings:
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def kappa_update(source, alpha, scale, kappa_step, kappa_total):
-    """One relaxed, projected Jacobi iteration: kappa_total += RELAXATION source alpha scale,
-    kept >= 0 (a free surface must not pull); kappa_step is the change to apply."""
-    for i in prange(source.shape[0]):
-        new = max(kappa_total[i] + RELAXATION * source[i] * alpha[i] * scale, 0.0)
+def error_and_kappa_step(
+    v, x, nbr, count, volume, inv_h, sigma, wall_grad, rho_ratio, dt, density, fewest, alpha,
+    kappa_total, kappa_step
+):  # fmt: skip
+    """One pass of a solver iteration: the source of every particle (the predicted compression
+    rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
+    rate D(rho/rho0)/Dt for the divergence solver, zero for a particle with fewer than
+    ``fewest`` neighbours), the sum of its positive parts (returned), and the change
+    kappa_step of a relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2
+    (or / dt), kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
+    scale = 1.0 / (dt * dt) if density else 1.0 / dt
+    error = 0.0
+    for i in prange(v.shape[0]):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        rate = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+            g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+            rate += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
+        if density:
+            source = rho_ratio[i] - 1.0 + dt * rate
+        else:
+            source = rate if count[i] >= fewest else 0.0
+        error += max(source, 0.0)
+        new = max(kappa_total[i] + RELAXATION * source * alpha[i] * scale, 0.0)
         kappa_step[i] = new - kappa_total[i]
-        kappa_total[i] = new
+    return error
 
 
 class DFSPH(IncompressibleSolver):
@@ -145,7 +168,7 @@ class DFSPH(IncompressibleSolver):
         return self._solve(v, dt, self.kappa_density, density=True)
 
     def _solve(self, v, dt, kappa_total, density: bool) -> int:
-        count = self.sim.count
+        sim = self.sim
         args = self.pair_terms
         n = v.shape[0]
         if n == 0:
@@ -154,34 +177,26 @@ class DFSPH(IncompressibleSolver):
         # sheets) has a near-singular alpha; the divergence solver leaves it alone, like
         # SPlisHSPlasH's rule (20 neighbours in 3D, 7 in 2D; here half of the lattice's 27
         # and 9).
-        deficient = None if density else count < self.full_neighbourhood / 2
-        if deficient is not None:
-            kappa_total[deficient] = 0.0
+        fewest = 0 if density else int(np.ceil(self.full_neighbourhood / 2))
+        if not density:
+            kappa_total[sim.count < fewest] = 0.0
         if kappa_total.any():  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)
-        step = np.empty(n, np.float32)
-        source = np.empty(n, np.float32)
-        # kappa = error * alpha / dt^2 (density) or rate * alpha / dt (divergence)
-        scale = 1.0 / (dt * dt) if density else 1.0 / dt
+        step = self.buffer("kappa_step", (n,), np.float32)
         s = self.settings
         tolerance = s.max_error if density else s.max_divergence_error
         iterations = 0
         while True:
-            velocity_divergence(v, *args, source)
-            if density:  # predicted compression rho*/rho0 - 1
-                source = self.rho_ratio - 1.0 + dt * source
-                error = float(np.maximum(source, 0.0).mean())
-            else:  # compression rate, as a density error per step
-                source[deficient] = 0.0
-                error = float(np.maximum(source, 0.0).mean()) * dt
+            total = error_and_kappa_step(
+                v, *args, self.rho_ratio, dt, density, fewest, self.alpha, kappa_total, step
+            )
+            error = total / n if density else total / n * dt  # as a density error per step
             if (error <= tolerance and iterations >= MIN_ITERATIONS) or (
                 iterations >= s.max_iterations
             ):
                 break
-            kappa_update(
-                source.astype(np.float32, copy=False), self.alpha, scale, step, kappa_total
-            )
             apply_kappa(v, *args, step, dt)
+            kappa_total += step
             iterations += 1
         if density:
             self.density_error = error

@@ -3,8 +3,8 @@
 
 Each step, in the paper's three procedures:
 
-1. predict advection: densities rho_i by summation, the stored pair gradients V_j grad W_ij
-   and the factor alpha_i (kapka.sph.solvers.pressure_terms), the non-pressure forces, the
+1. predict advection: densities rho_i by summation and the factor alpha_i
+   (kapka.sph.solvers.pressure_terms), the non-pressure forces, the
    CFL step and the advected velocity v*_i = v_i + dt a_i, whose predicted density is
    rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij + v*_i . sum_b V_b
    grad W_ib);

@@ -1,7 +1,6 @@
 """What the incompressible solvers (DFSPH, IISPH) share: a tolerance on the average density
-error, densities by summation with the stored pair gradients and the factor alpha of
-kapka.sph.solvers.pressure_terms, non-pressure forces, and time steps limited by the flow's
-speed alone (no speed of sound)."""
+error, densities by summation and the factor alpha of kapka.sph.solvers.pressure_terms,
+non-pressure forces, and time steps limited by the flow's speed alone (no speed of sound)."""
 
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ import numpy as np
 from ..density import summation_density
 from ..material import Material
 from .base import Solver
-from .pressure_terms import density_factor_and_gradients
+from .pressure_terms import density_and_factor
 
 
 class IncompressibleSolver(Solver):
@@ -23,7 +22,6 @@ class IncompressibleSolver(Solver):
         self.volume = sim.material.mass / sim.material.rest_density
         self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
         self.alpha = np.zeros(0, np.float32)
-        self.grad = np.empty((0, 0, 3), np.float32)  # V_j grad W_ij per neighbour pair
         self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
 
     @classmethod
@@ -54,24 +52,21 @@ class IncompressibleSolver(Solver):
         sim.p[:] = 0.0
 
     def prepare(self) -> None:
-        """Densities (into ``sim.rho`` too), factors alpha and the stored gradients of this
+        """Densities (into ``sim.rho`` too), factors alpha and the wall's gradient sums of this
         step's positions; the carried arrays start at zero for a new particle count."""
         sim = self.sim
         n = sim.particle_count
         if self.rho_ratio.shape[0] != n:
             self.rho_ratio = np.empty(n, np.float32)
             self.alpha = np.empty(n, np.float32)
+            self.wall_grad = np.empty((n, 3), np.float32)
         for name in self.carried:
             if getattr(self, name).shape[0] != n:
                 setattr(self, name, np.zeros(n, np.float32))
-        capacity = sim.nbr.shape[1]
-        if self.grad.shape[0] < n or self.grad.shape[1] != capacity:
-            self.grad = np.empty((n, capacity, 3), np.float32)
-            self.wall_grad = np.empty((n, 3), np.float32)
         wall_sum = self.buffer("wall_sum", (n,))
         wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
         sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
-        density_factor_and_gradients(
+        density_and_factor(
             sim.x,
             sim.nbr,
             sim.count,
@@ -83,12 +78,20 @@ class IncompressibleSolver(Solver):
             sim.material.sigma,
             self.rho_ratio,
             self.alpha,
-            self.grad,
             self.wall_grad,
         )
         sim.rho[:] = self.rho_ratio * sim.material.rest_density
 
     @property
     def pair_terms(self) -> tuple:
-        """The arguments of velocity_divergence and apply_kappa before the field."""
-        return (self.sim.nbr, self.sim.count, self.grad, self.wall_grad)
+        """The arguments of velocity_divergence and apply_kappa after the field."""
+        sim = self.sim
+        return (
+            sim.x,
+            sim.nbr,
+            sim.count,
+            self.volume,
+            1.0 / sim.h,
+            sim.material.sigma,
+            self.wall_grad,
+        )

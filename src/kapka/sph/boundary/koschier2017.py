@@ -1,0 +1,427 @@
+"""Solid walls as a density map (Koschier & Bender 2017, "Density maps for improved SPH
+boundary handling"), evaluated exactly for the scene's boxes: no boundary particles.
+
+The wall's share of a fluid particle's density is the kernel integral over the solid,
+rho_i = sum_j m_j W_ij + rho0 Psi(x_i),  Psi(x) = int_solid W(x - y) dy  (2017, Eq. 7 with
+their gamma = 1 inside the solid), the continuum limit of Akinci's sum_b V_b W_ib; its
+gradient grad Psi replaces sum_b V_b grad W_ib in the pressure terms. The solid is the outside
+of the container plus the obstacles (clipped to the container, overlaps counted once), a sum
+of axis-aligned boxes with signs, and over a box Psi is a signed sum of the kernel's
+distribution function at the box's corners (kapka.sph.boundary.kernel_integrals): no grid of
+SDF samples, no set-up beyond the tables, and exact up to their trilinear interpolation
+(< 1e-4 of rho0).
+
+Where the solvers need more than Psi and grad Psi, each face within reach of a particle acts
+as a half-space with the tabulated moments T0 = int grad W (x - y)^T and
+T1 = int grad W (x - y)^T / (|x - y|^2 + 0.01 h^2), scaled together so that their psi adds up
+to the exact Psi (a corner is not counted twice):
+
+- WCSPH's wall pressure with the hydrostatic mirror p_b = p_i + rho_i g . (x_b - x_i) of
+  kapka.sph.boundary.akinci2012: -rho0 / rho_i^2 (2 p_i grad Psi - rho_i T0 g);
+- friction (Akinci 2012, Eq. 11, in the continuum): 2 (d + 2) walls.viscosity T1 v_i.
+
+A fluid particle that ends up inside a solid is put back on its surface and loses the velocity
+into it (as SPlisHSPlasH does for its maps), so no particle leaves through a wall.
+
+As with the boundary particles, a fluid particle on its lattice next to a flat wall would not
+sit at exactly the rest density (the lattice's discrete half-sum is not the continuous one);
+``gamma`` scales Psi so that it does, computed from the kernel and the lattice alone.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from ..grid import GridGeometry
+from ..material import Material
+from .kernel_integrals import NODES, box_tables, half_space_tables
+from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum
+
+
+class Koschier2017:
+    """The container and obstacles as signed boxes, with the kernel's integral tables."""
+
+    def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
+        d = material.dimension
+        self.h = material.h
+        self.dimension = d
+        volume = material.mass / material.rest_density
+        self.fit = flat_wall_fit(d, diameter, self.h, volume)
+        offset = self.fit.offset
+        c = scene.container
+        self.container = (_xyz(c.min, -np.inf), _xyz(c.max, np.inf))
+        self.obstacles = np.array(
+            [[_xyz(o.min, -np.inf), _xyz(o.max, np.inf)] for o in scene.obstacles]
+        ).reshape(-1, 2, 3)
+        # the solids as the kernel sees them: every surface ``offset`` behind the real one,
+        # except where an obstacle stands on the container's walls
+        lower, upper = self.container[0] - offset, self.container[1] + offset
+        boxes = [(lower, upper, -1.0)]  # Psi = 1 - (the kernel's integral over the inside)
+        solids = []
+        for lo, hi in self.obstacles:
+            lo = np.where(lo <= self.container[0], lower, lo + offset)
+            hi = np.where(hi >= self.container[1], upper, hi - offset)
+            if np.all(hi > lo):
+                solids.append((lo, hi))
+        for k, (lo, hi) in enumerate(solids):
+            boxes.append((lo, hi, 1.0))
+            for lo2, hi2 in solids[:k]:  # a pair's overlap once only
+                a, b = np.maximum(lo, lo2), np.minimum(hi, hi2)
+                if np.all(b > a):
+                    boxes.append((a, b, -1.0))
+        self.box_lower = np.array([b[0] for b in boxes])
+        self.box_upper = np.array([b[1] for b in boxes])
+        self.box_sign = np.array([b[2] for b in boxes])
+        self.faces = _faces(lower, upper, solids, d, self.h)
+        F, G = box_tables(d)
+        shape = F.shape + (1,) * (3 - d)  # 2D tables as (n, n, 1)
+        self.F = np.ascontiguousarray(F.reshape(shape), np.float32)
+        self.G = np.ascontiguousarray(G.reshape(shape), np.float32)
+        self.half = half_space_tables(d)
+        self.x = np.zeros((0, 3), np.float32)  # no boundary particles
+        self.count = np.zeros(0, np.int32)
+        self.near = np.zeros(0, np.int64)
+
+    def find_neighbours(self, x: np.ndarray) -> None:
+        """Which fluid particles have a solid within reach (count 1) and which not (0)."""
+        if self.count.shape[0] != x.shape[0]:
+            self.count = np.empty(x.shape[0], np.int32)
+        within_reach(x, self.box_lower, self.box_upper, self.h, self.count)
+        self.near = np.flatnonzero(self.count)
+
+    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Put particles that entered a solid back on its surface, without their velocity
+        into it."""
+        lower, upper = self.container
+        project_out(x, v, lower, upper, self.obstacles, self.dimension)
+
+    def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
+        """out_i = Psi(x_i) (float64), written where count_i > 0 only."""
+        grad = np.empty((0, 3))
+        psi_sums(x, self.near, *self._boxes, self.fit.gamma, False, out, grad)
+
+    def volume_and_gradient_sums(self, x: np.ndarray, out: np.ndarray, grad: np.ndarray) -> None:
+        """out_i = Psi(x_i) and grad_i = grad Psi(x_i) (float64), written where count_i > 0
+        only."""
+        psi_sums(x, self.near, *self._boxes, self.fit.gamma, True, out, grad)
+
+    def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
+        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
+        written where count_i > 0 only."""
+        fit = self.fit
+        args = (self.near, *self._boxes, fit.gamma, fit.beta, fit.xi, self.faces, self.half)
+        wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
+
+    @property
+    def _boxes(self) -> tuple:
+        """The arguments of psi_at after the point."""
+        boxes = (self.box_lower, self.box_upper, self.box_sign)
+        return (*boxes, 1.0 / self.h, self.F, self.G, self.dimension)
+
+
+class WallFit(NamedTuple):
+    """The constants that make the continuous wall act on a fluid lattice at rest next to a
+    flat wall as the lattice's own continuation would (:func:`flat_wall_fit`)."""
+
+    offset: float  # depth delta of the kernel's wall surface behind the real one (m)
+    gamma: float  # scale of Psi
+    beta: float  # scale of WCSPH's wall pressure push
+    xi: float  # scale of its hydrostatic mirror term
+
+
+def flat_wall_fit(dimension: int, diameter: float, h: float, volume: float) -> WallFit:
+    """Four conditions on the rows y_k = (k + 1/2) D of a fluid lattice at rest on a flat wall
+    (V = ``volume``, sums over the lattice's fluid points j):
+
+    - the first two rows sit at exactly rho0: gamma psi((y_k + delta) / h) = 1 - V sum_j W_kj;
+      with h = 2 D the second row's sum is already 1 (as with boundary particles, no wall may
+      reach it): delta = h - 3D/2 = D/2, the first layer of wall particles, and gamma = 4.3
+      (2D) or 4.5 (3D);
+    - a constant pressure pushes the first row by nothing:
+      beta gamma grad Psi = -V sum_j grad W_1j (beta = 0.75: the continuous wall's gradient is
+      a third steeper than the lattice's);
+    - a hydrostatic pressure p = p_1 + rho0 g . (x - x_1) pushes it by exactly -g:
+      beta gamma xi T0 = -I - V sum_j grad W_1j (x_1 - x_j)^T along the normal.
+    """
+    q, half = np.linspace(0.0, 1.0, NODES + 1), half_space_tables(dimension)
+
+    def table(row, y):
+        return float(np.interp(y / h, q, half[row], right=0.0))
+
+    rows = fluid_rows(diameter, h)
+    need = [1.0 - volume * lattice_rows_sum(dimension, diameter, h, rows, y) for y in rows[:2]]
+
+    def mismatch(delta):  # zero where both rows' ratios agree
+        return table(0, rows[0] + delta) * need[1] - table(0, rows[1] + delta) * need[0]
+
+    low, high = -0.5 * diameter, h - rows[1]
+    if mismatch(high) != 0.0:
+        for _ in range(60):  # bisection
+            middle = 0.5 * (low + high)
+            if (mismatch(middle) > 0.0) == (mismatch(low) > 0.0):
+                low = middle
+            else:
+                high = middle
+    first = rows[0] + high  # the first row's distance from the kernel's wall
+    gamma = need[0] / table(0, first)
+    step = 1e-4 * h
+    slope = (table(0, first + step) - table(0, first - step)) / (2 * step)  # d Psi / dy
+    push = volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 1)
+    beta = -push / (gamma * slope)
+    moment = volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 2)
+    xi = (-1.0 - moment) / (beta * gamma * table(1, first))
+    return WallFit(high, gamma, beta, xi)
+
+
+def _xyz(values, fill: float) -> np.ndarray:
+    """A d-vector as three components; the missing z of a 2D scene spans everything."""
+    out = np.full(3, fill)
+    out[: len(values)] = values
+    return out
+
+
+def _faces(lower, upper, solids, d: int, h: float) -> np.ndarray:
+    """One row per wall face: axis, position, orientation (+1: the fluid lies on the side of
+    larger coordinates), then the range of the other coordinates in which the face acts."""
+    rows = []
+    unbounded = [-np.inf] * 3 + [np.inf] * 3
+    for axis in range(d):
+        rows.append([axis, lower[axis], 1.0, *unbounded])
+        rows.append([axis, upper[axis], -1.0, *unbounded])
+    for lo, hi in solids:
+        reach = list(lo - h) + list(hi + h)
+        for axis in range(d):
+            rows.append([axis, lo[axis], -1.0, *reach])
+            rows.append([axis, hi[axis], 1.0, *reach])
+    return np.array(rows, np.float64)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _node(u, n):
+    """Table cell and fraction of u in [-1, 1] on n intervals."""
+    f = (u + 1.0) * 0.5 * n
+    i = min(max(int(f), 0), n - 1)
+    return i, f - i
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _trilinear(T, u, v, w, n, flat):
+    i, a = _node(u, n)
+    j, b = _node(v, n)
+    if flat:  # a 2D table stored as (n + 1, n + 1, 1)
+        return (T[i, j, 0] * (1 - a) + T[i + 1, j, 0] * a) * (1 - b) + (
+            T[i, j + 1, 0] * (1 - a) + T[i + 1, j + 1, 0] * a
+        ) * b
+    k, c = _node(w, n)
+    lower = (T[i, j, k] * (1 - a) + T[i + 1, j, k] * a) * (1 - b) + (
+        T[i, j + 1, k] * (1 - a) + T[i + 1, j + 1, k] * a
+    ) * b
+    upper = (T[i, j, k + 1] * (1 - a) + T[i + 1, j, k + 1] * a) * (1 - b) + (
+        T[i, j + 1, k + 1] * (1 - a) + T[i + 1, j + 1, k + 1] * a
+    ) * b
+    return lower * (1 - c) + upper * c
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _clamp(u):
+    return min(max(u, -1.0), 1.0)
+
+
+@njit(cache=True, fastmath=True)
+def box_integral(x0, x1, x2, lo, hi, inv_h, F, G, dimension, with_gradient):
+    """int_box W(x - y) dy and its gradient in x: the signed corner sum of F (and G) over
+    s = (x - y) / h in [(x - hi) / h, (x - lo) / h]."""
+    n = F.shape[0] - 1
+    flat = dimension == 2
+    a0, b0 = (x0 - hi[0]) * inv_h, (x0 - lo[0]) * inv_h
+    a1, b1 = (x1 - hi[1]) * inv_h, (x1 - lo[1]) * inv_h
+    a2, b2 = (x2 - hi[2]) * inv_h, (x2 - lo[2]) * inv_h
+    if flat:
+        a2, b2 = -1.0, 1.0
+    if a0 >= 1.0 or a1 >= 1.0 or a2 >= 1.0 or b0 <= -1.0 or b1 <= -1.0 or b2 <= -1.0:
+        return 0.0, 0.0, 0.0, 0.0
+    a0, b0, a1, b1 = _clamp(a0), _clamp(b0), _clamp(a1), _clamp(b1)
+    a2, b2 = _clamp(a2), _clamp(b2)
+    total = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for corner in range(4 if flat else 8):
+        u, s = (b0, 1.0) if corner & 1 else (a0, -1.0)
+        v, t = (b1, 1.0) if corner & 2 else (a1, -1.0)
+        w, r = (b2, 1.0) if corner & 4 or flat else (a2, -1.0)
+        if u <= -1.0 or v <= -1.0 or w <= -1.0:
+            continue  # F and G vanish where any coordinate is -1
+        sign = s * t * r
+        total += sign * _trilinear(F, u, v, w, n, flat)
+        if with_gradient:  # dF/du_k = G(u_k; the others), zero at |u_k| = 1
+            if u < 1.0:
+                g0 += sign * _trilinear(G, u, v, w, n, flat)
+            if v < 1.0:
+                g1 += sign * _trilinear(G, v, u, w, n, flat)
+            if w < 1.0 and not flat:
+                g2 += sign * _trilinear(G, w, u, v, n, flat)
+    return total, g0 * inv_h, g1 * inv_h, g2 * inv_h
+
+
+@njit(cache=True, fastmath=True)
+def psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, with_gradient):
+    """Psi and grad Psi at one point: 1 minus the integral over the container's inside (box
+    0, sign -1), plus the obstacles' (sign +1) and minus their overlaps' (-1)."""
+    psi = 1.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for k in range(sign.shape[0]):
+        part, p0, p1, p2 = box_integral(
+            x0, x1, x2, lower[k], upper[k], inv_h, F, G, dimension, with_gradient
+        )
+        psi += sign[k] * part
+        g0 += sign[k] * p0
+        g1 += sign[k] * p1
+        g2 += sign[k] * p2
+    return psi, g0, g1, g2
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def psi_sums(x, near, lower, upper, sign, inv_h, F, G, dimension, gamma, with_gradient, out, grad):
+    """out_i = gamma Psi(x_i) (and grad_i = gamma grad Psi(x_i)) for the particles ``near``."""
+    for m in prange(near.shape[0]):
+        i = near[m]
+        psi, g0, g1, g2 = psi_at(
+            x[i, 0], x[i, 1], x[i, 2], lower, upper, sign, inv_h, F, G, dimension, with_gradient
+        )
+        out[i] = gamma * psi
+        if with_gradient:
+            grad[i, 0] = gamma * g0
+            grad[i, 1] = gamma * g1
+            grad[i, 2] = gamma * g2
+
+
+@njit(cache=True, parallel=True)
+def within_reach(x, lower, upper, h, count):
+    """count_i = 1 where some box meets the kernel support of x_i without containing it."""
+    for i in prange(x.shape[0]):
+        near = 0
+        for k in range(lower.shape[0]):
+            meets = True
+            inside = True
+            for a in range(3):
+                meets = meets and x[i, a] - upper[k, a] < h and lower[k, a] - x[i, a] < h
+                inside = inside and x[i, a] - lower[k, a] >= h and upper[k, a] - x[i, a] >= h
+            if meets and not inside:
+                near = 1
+        count[i] = near
+
+
+@njit(cache=True, parallel=True)
+def project_out(x, v, lower, upper, obstacles, dimension):
+    """Move particles outside the container [lower, upper] onto its faces and particles
+    inside an obstacle onto its nearest face, dropping their velocity into the solid."""
+    for i in prange(x.shape[0]):
+        for a in range(dimension):
+            if x[i, a] < lower[a]:
+                x[i, a] = lower[a]
+                v[i, a] = max(v[i, a], 0.0)
+            elif x[i, a] > upper[a]:
+                x[i, a] = upper[a]
+                v[i, a] = min(v[i, a], 0.0)
+        for k in range(obstacles.shape[0]):
+            depth = np.inf
+            axis = -1
+            side = 0.0
+            for a in range(dimension):
+                below = x[i, a] - obstacles[k, 0, a]
+                above = obstacles[k, 1, a] - x[i, a]
+                if below <= 0.0 or above <= 0.0:
+                    axis = -1
+                    break
+                if below < depth:
+                    depth, axis, side = below, a, -1.0
+                if above < depth:
+                    depth, axis, side = above, a, 1.0
+            if axis >= 0:
+                x[i, axis] = obstacles[k, 0 if side < 0.0 else 1, axis]
+                v[i, axis] = side * max(side * v[i, axis], 0.0)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _half(table, row, q):
+    """Row ``row`` of the half-space tables at distance q = d / h in [0, 1]."""
+    n = table.shape[1] - 1
+    f = q * n
+    k = min(int(f), n - 1)
+    t = f - k
+    return table[row, k] * (1.0 - t) + table[row, k + 1] * t
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_forces(
+    x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, beta, xi, faces,
+    half, mat, with_pressure, out
+):  # fmt: skip
+    """The wall's pressure push -beta rho0 / rho_i^2 (2 p_i grad Psi - xi rho_i T0 g) (if
+    ``with_pressure``) and friction 2 (d + 2) nu_wall T1 v_i of the particles ``near``."""
+    h = mat.h
+    friction = 2.0 * (dimension + 2) * mat.wall_viscosity * inv_h * inv_h
+    g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
+    for m in prange(near.shape[0]):
+        i = near[m]
+        x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+        v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
+        psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
+        weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
+        t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
+        t1 = 0.0
+        e0x = 0.0  # each axis' normal excess T_n - T_t of T0 and T1
+        e0y = 0.0
+        e0z = 0.0
+        e1x = 0.0
+        e1y = 0.0
+        e1z = 0.0
+        for f in range(faces.shape[0]):
+            axis = int(faces[f, 0])
+            xa = x0 if axis == 0 else (x1 if axis == 1 else x2)
+            dist = faces[f, 2] * (xa - faces[f, 1])
+            if dist < 0.0 or dist >= h:
+                continue
+            if axis != 0 and (x0 < faces[f, 3] or x0 > faces[f, 6]):
+                continue
+            if axis != 1 and (x1 < faces[f, 4] or x1 > faces[f, 7]):
+                continue
+            if axis != 2 and (x2 < faces[f, 5] or x2 > faces[f, 8]):
+                continue
+            q = dist * inv_h
+            weight += _half(half, 0, q)
+            tangential0, tangential1 = _half(half, 2, q), _half(half, 4, q)
+            t0 += tangential0
+            t1 += tangential1
+            excess0 = _half(half, 1, q) - tangential0  # the normal is +-e_axis
+            excess1 = _half(half, 3, q) - tangential1
+            if axis == 0:
+                e0x += excess0
+                e1x += excess1
+            elif axis == 1:
+                e0y += excess0
+                e1y += excess1
+            else:
+                e0z += excess0
+                e1z += excess1
+        scale = gamma * psi / weight if weight > 0.0 else 0.0
+        f0 = friction * scale
+        a0 = f0 * (t1 + e1x) * v0
+        a1 = f0 * (t1 + e1y) * v1
+        a2 = f0 * (t1 + e1z) * v2
+        if with_pressure:
+            c = -beta * mat.rest_density / (rho[i] * rho[i])
+            push = 2.0 * p[i] * gamma
+            hydro = xi * rho[i] * scale
+            a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
+            a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
+            a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2

@@ -1,0 +1,132 @@
+"""Walls as a density map (Koschier & Bender 2017) over the scene's boxes: the kernel's integral
+tables, the box integrals against direct quadrature, and particles kept out of the solids."""
+
+import numpy as np
+import pytest
+
+import kapka
+from kapka.sph.boundary.kernel_integrals import NODES, box_tables, half_space_tables
+from kapka.sph.boundary.koschier2017 import box_integral, flat_wall_fit
+from kapka.sph.kernels import kernel_constant, kernel_w
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_kernel_tables_are_a_distribution_function_and_its_slices(dimension):
+    F, G = box_tables(dimension)
+    corner = (-1,) * dimension
+    assert F[corner] == pytest.approx(1.0)  # the whole kernel
+    assert F[(0,) * dimension] == 0.0
+    # G = dF/du_1 (central differences of the table, step 2 / NODES)
+    difference = (F[2:] - F[:-2]) * NODES / 4.0
+    np.testing.assert_allclose(difference, G[1:-1], atol=2e-3 * G.max())
+    # psi(d) of a half-space is 1 - F(..., d) and T0(0) = -I / 2 (half of -I)
+    half = half_space_tables(dimension)
+    middle = NODES // 2
+    edge = F[(-1,) * (dimension - 1) + (slice(middle, None),)]  # at u = 2 k / NODES
+    np.testing.assert_allclose(half[0][::2], 1 - edge, atol=3e-4)
+    np.testing.assert_allclose(half[1:3, 0], -0.5, atol=1e-4)
+    assert (half[:, -1] == 0).all()  # nothing beyond the support
+
+
+def direct_box_integral(x, lo, hi, h, dimension, samples=120):
+    """int_box W(x - y) dy by the midpoint rule over the box clipped to the support's cube."""
+    a = np.maximum(lo[:dimension], x[:dimension] - h)
+    b = np.minimum(hi[:dimension], x[:dimension] + h)
+    if np.any(b <= a):
+        return 0.0
+    axes = [a[k] + (np.arange(samples) + 0.5) * (b[k] - a[k]) / samples for k in range(dimension)]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    r = np.sqrt(sum((m - x[k]) ** 2 for k, m in enumerate(mesh))).ravel()
+    sigma = kernel_constant(dimension, h)
+    weights = np.prod((b - a) / samples)
+    return weights * sum(kernel_w(float(ri), 1.0 / h, sigma) for ri in r if ri < h)
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_box_integrals_match_direct_quadrature_and_their_gradient(dimension):
+    h = 0.04
+    lo = np.array([0.1, 0.2, 0.15])
+    hi = np.array([0.3, 0.25, 0.4])  # thinner than 2 h along y: both faces reach a point
+    F, G = box_tables(dimension)
+    shape = F.shape + (1,) * (3 - dimension)
+    F, G = F.reshape(shape).astype(np.float32), G.reshape(shape).astype(np.float32)
+    rng = np.random.default_rng(1)
+    samples = 60 if dimension == 3 else 400
+    points = lo - h + rng.random((6, 3)) * (hi - lo + 2 * h)
+    if dimension == 2:
+        points[:, 2] = 0.0
+        lo[2], hi[2] = -np.inf, np.inf
+    for x in points:
+        value, *grad = box_integral(*x, lo, hi, 1.0 / h, F, G, dimension, True)
+        assert value == pytest.approx(
+            direct_box_integral(x, lo, hi, h, dimension, samples), abs=2e-3
+        )
+        for axis in range(dimension):
+            step = np.zeros(3)
+            step[axis] = 1e-3 * h
+            up = box_integral(*(x + step), lo, hi, 1.0 / h, F, G, dimension, False)[0]
+            down = box_integral(*(x - step), lo, hi, 1.0 / h, F, G, dimension, False)[0]
+            assert grad[axis] == pytest.approx((up - down) / (2e-3 * h), abs=0.02 / h)
+
+
+def test_the_flat_wall_fit_puts_the_kernels_wall_at_the_first_particle_layer():
+    """With h = 2 D the second lattice row sees no wall particle: the fit moves the wall D/2
+    behind the surface, where boundary particles put their first layer."""
+    for dimension in (2, 3):
+        diameter, h = 0.01, 0.02
+        volume = kapka.simulation.particle_volume(dimension, diameter, h)
+        fit = flat_wall_fit(dimension, diameter, h, volume)
+        assert fit.offset == pytest.approx(0.5 * diameter)
+        assert 3.0 < fit.gamma < 5.0
+        assert 0.7 < fit.beta < 0.8 and 0.7 < fit.xi < 0.85
+
+
+def test_particles_that_enter_a_solid_are_put_back_on_its_surface():
+    scene = kapka.load_scene(
+        "dam_break",
+        {
+            "walls.method": "koschier2017",
+            "obstacles": [{"min": [0.5, 0.0, 0.2], "max": [0.6, 0.2, 0.4]}],
+        },
+    )
+    sim = kapka.Simulation(scene)
+    x = np.array([[0.52, 0.1, 0.3], [0.3, -0.01, 0.3], [0.2, 0.3, 1.2]], np.float32)
+    v = np.array([[1.0, 0.5, 0.0], [0.0, -2.0, 0.1], [0.0, 0.0, 3.0]], np.float32)
+    sim.boundary.keep_inside(x, v)
+    np.testing.assert_allclose(x[0], [0.5, 0.1, 0.3])  # the obstacle's nearest face
+    np.testing.assert_allclose(v[0], [0.0, 0.5, 0.0])  # no velocity into the obstacle
+    np.testing.assert_allclose(x[1], [0.3, 0.0, 0.3])  # back on the floor
+    np.testing.assert_allclose(v[1], [0.0, 0.0, 0.1])
+    assert x[2, 2] == pytest.approx(scene.container.max[2])
+    assert v[2, 2] == 0.0
+
+
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_an_obstacle_adds_its_kernel_integral_and_pushes_away(dimension):
+    d = dimension
+    obstacle = {"min": [0.2, 0.0, 0.0][:d], "max": [0.3, 0.1, 0.4][:d]}
+    scene = kapka.load_scene(
+        "hydrostatic",
+        {
+            "walls.method": "koschier2017",
+            "dimension": d,
+            "container.min": [0.0] * d,
+            "container.max": [0.5, 0.5, 0.4][:d],
+            "blocks": [{"min": [0.0] * d, "max": [0.5, 0.3, 0.4][:d]}],
+            "obstacles": [obstacle],
+        },
+    )
+    sim = kapka.Simulation(scene)
+    sim.find_neighbours()
+    x = sim.x
+    beside = (np.abs(x[:, 0] - 0.195) < 0.002) & (np.abs(x[:, 1] - 0.05) < 0.01)
+    above = (np.abs(x[:, 0] - 0.25) < 0.01) & (np.abs(x[:, 1] - 0.105) < 0.002)
+    if d == 3:
+        beside &= np.abs(x[:, 2] - 0.2) < 0.05
+        above &= np.abs(x[:, 2] - 0.2) < 0.05
+    assert beside.any() and above.any() and (sim.boundary.count[beside | above] == 1).all()
+    psi, grad = np.zeros(sim.particle_count), np.zeros((sim.particle_count, 3))
+    sim.boundary.volume_and_gradient_sums(x, psi, grad)
+    assert (psi[beside] > 0.1).all() and (psi[above] > 0.1).all()
+    assert (grad[beside, 0] > 0).all()  # towards the obstacle's face at x = 0.2
+    assert (grad[above, 1] < 0).all()  # towards its top

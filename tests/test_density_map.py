@@ -69,16 +69,15 @@ def test_box_integrals_match_direct_quadrature_and_their_gradient(dimension):
             assert grad[axis] == pytest.approx((up - down) / (2e-3 * h), abs=0.02 / h)
 
 
-def test_the_flat_wall_fit_puts_the_kernels_wall_at_the_first_particle_layer():
-    """With h = 2 D the second lattice row sees no wall particle: the fit moves the wall D/2
-    behind the surface, where boundary particles put their first layer."""
+def test_the_flat_wall_fit_matches_the_lattice_density_and_its_slope():
+    """With h = 2 D the kernel's wall lies 0.24 D behind the surface and Psi is scaled by 1.6;
+    the second lattice row, which the fit does not constrain, is then within 0.02% of rho0."""
     for dimension in (2, 3):
         diameter, h = 0.01, 0.02
         volume = kapka.simulation.particle_volume(dimension, diameter, h)
         fit = flat_wall_fit(dimension, diameter, h, volume)
-        assert fit.offset == pytest.approx(0.5 * diameter)
-        assert 3.0 < fit.gamma < 5.0
-        assert 0.7 < fit.beta < 0.8 and 0.7 < fit.xi < 0.85
+        assert fit.offset == pytest.approx(0.24 * diameter, abs=0.01 * diameter)
+        assert 1.5 < fit.gamma < 1.7 and 0.85 < fit.xi < 1.0
 
 
 def test_particles_that_enter_a_solid_are_put_back_on_its_surface():

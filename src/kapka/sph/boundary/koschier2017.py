@@ -24,8 +24,11 @@ A fluid particle that ends up inside a solid is put back on its surface and lose
 into it (as SPlisHSPlasH does for its maps), so no particle leaves through a wall.
 
 As with the boundary particles, a fluid particle on its lattice next to a flat wall would not
-sit at exactly the rest density (the lattice's discrete half-sum is not the continuous one);
-``gamma`` scales Psi so that it does, computed from the kernel and the lattice alone.
+sit at exactly the rest density (the lattice's discrete half-sum is not the continuous one):
+the kernel's wall lies a little behind the real one and Psi is scaled so that it does and its
+density changes with height as the lattice's would, and a third constant makes WCSPH's
+hydrostatic wall pressure exact on the lattice; all come from the kernel and the lattice alone
+(:func:`flat_wall_fit`).
 """
 
 from __future__ import annotations
@@ -112,7 +115,7 @@ class Koschier2017:
         """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
         written where count_i > 0 only."""
         fit = self.fit
-        args = (self.near, *self._boxes, fit.gamma, fit.beta, fit.xi, self.faces, self.half)
+        args = (self.near, *self._boxes, fit.gamma, fit.xi, self.faces, self.half)
         wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
 
     @property
@@ -128,52 +131,50 @@ class WallFit(NamedTuple):
 
     offset: float  # depth delta of the kernel's wall surface behind the real one (m)
     gamma: float  # scale of Psi
-    beta: float  # scale of WCSPH's wall pressure push
-    xi: float  # scale of its hydrostatic mirror term
+    xi: float  # scale of WCSPH's hydrostatic mirror term
 
 
 def flat_wall_fit(dimension: int, diameter: float, h: float, volume: float) -> WallFit:
-    """Four conditions on the rows y_k = (k + 1/2) D of a fluid lattice at rest on a flat wall
+    """Three conditions on the first row y_1 = D/2 of a fluid lattice at rest on a flat wall
     (V = ``volume``, sums over the lattice's fluid points j):
 
-    - the first two rows sit at exactly rho0: gamma psi((y_k + delta) / h) = 1 - V sum_j W_kj;
-      with h = 2 D the second row's sum is already 1 (as with boundary particles, no wall may
-      reach it): delta = h - 3D/2 = D/2, the first layer of wall particles, and gamma = 4.3
-      (2D) or 4.5 (3D);
-    - a constant pressure pushes the first row by nothing:
-      beta gamma grad Psi = -V sum_j grad W_1j (beta = 0.75: the continuous wall's gradient is
-      a third steeper than the lattice's);
+    - it sits at exactly rho0: gamma psi((y_1 + delta) / h) = 1 - V sum_j W_1j;
+    - its density changes with its height as the lattice's would, so that a constant pressure
+      pushes it by nothing: gamma grad Psi = -V sum_j grad W_1j;
     - a hydrostatic pressure p = p_1 + rho0 g . (x - x_1) pushes it by exactly -g:
-      beta gamma xi T0 = -I - V sum_j grad W_1j (x_1 - x_j)^T along the normal.
+      xi T0 = -I - V sum_j grad W_1j (x_1 - x_j)^T along the normal.
+
+    For h = 2 D: delta = 0.24 D, gamma = 1.6 and xi = 1.1 (2D and 3D); the second row is
+    then within 0.02% of rho0.
     """
     q, half = np.linspace(0.0, 1.0, NODES + 1), half_space_tables(dimension)
 
     def table(row, y):
         return float(np.interp(y / h, q, half[row], right=0.0))
 
+    def slope(y):  # d psi / dy
+        step = 1e-4 * h
+        return (table(0, y + step) - table(0, y - step)) / (2 * step)
+
     rows = fluid_rows(diameter, h)
-    need = [1.0 - volume * lattice_rows_sum(dimension, diameter, h, rows, y) for y in rows[:2]]
+    need = 1.0 - volume * lattice_rows_sum(dimension, diameter, h, rows, rows[0])
+    rate = -volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 1)
 
-    def mismatch(delta):  # zero where both rows' ratios agree
-        return table(0, rows[0] + delta) * need[1] - table(0, rows[1] + delta) * need[0]
+    def mismatch(y):  # psi / psi' against the lattice's ratio; rises with y
+        return table(0, y) / slope(y) - need / rate
 
-    low, high = -0.5 * diameter, h - rows[1]
-    if mismatch(high) != 0.0:
-        for _ in range(60):  # bisection
-            middle = 0.5 * (low + high)
-            if (mismatch(middle) > 0.0) == (mismatch(low) > 0.0):
-                low = middle
-            else:
-                high = middle
-    first = rows[0] + high  # the first row's distance from the kernel's wall
-    gamma = need[0] / table(0, first)
-    step = 1e-4 * h
-    slope = (table(0, first + step) - table(0, first - step)) / (2 * step)  # d Psi / dy
-    push = volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 1)
-    beta = -push / (gamma * slope)
+    low, high = 0.05 * h, 0.95 * h  # the first row's distance from the kernel's wall
+    for _ in range(60):  # bisection
+        middle = 0.5 * (low + high)
+        if mismatch(middle) < 0.0:
+            low = middle
+        else:
+            high = middle
+    first = 0.5 * (low + high)
+    gamma = need / table(0, first)
     moment = volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 2)
-    xi = (-1.0 - moment) / (beta * gamma * table(1, first))
-    return WallFit(high, gamma, beta, xi)
+    xi = (-1.0 - moment) / (gamma * table(1, first))
+    return WallFit(first - rows[0], gamma, xi)
 
 
 def _xyz(values, fill: float) -> np.ndarray:
@@ -360,10 +361,10 @@ def _half(table, row, q):
 
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_forces(
-    x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, beta, xi, faces,
-    half, mat, with_pressure, out
+    x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
+    mat, with_pressure, out
 ):  # fmt: skip
-    """The wall's pressure push -beta rho0 / rho_i^2 (2 p_i grad Psi - xi rho_i T0 g) (if
+    """The wall's pressure push -rho0 / rho_i^2 (2 p_i grad Psi - xi rho_i T0 g) (if
     ``with_pressure``) and friction 2 (d + 2) nu_wall T1 v_i of the particles ``near``."""
     h = mat.h
     friction = 2.0 * (dimension + 2) * mat.wall_viscosity * inv_h * inv_h
@@ -416,7 +417,7 @@ def wall_forces(
         a1 = f0 * (t1 + e1y) * v1
         a2 = f0 * (t1 + e1z) * v2
         if with_pressure:
-            c = -beta * mat.rest_density / (rho[i] * rho[i])
+            c = -mat.rest_density / (rho[i] * rho[i])
             push = 2.0 * p[i] * gamma
             hydro = xi * rho[i] * scale
             a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)

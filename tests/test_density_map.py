@@ -70,13 +70,13 @@ def test_box_integrals_match_direct_quadrature_and_their_gradient(dimension):
 
 
 def test_the_flat_wall_fit_matches_the_lattice_density_and_its_slope():
-    """With h = 2 D the kernel's wall lies 0.24 D behind the surface and Psi is scaled by 1.6;
+    """With h = 2 D the kernel's wall lies 0.23 D behind the surface and Psi is scaled by 1.6;
     the second lattice row, which the fit does not constrain, is then within 0.02% of rho0."""
     for dimension in (2, 3):
         diameter, h = 0.01, 0.02
         volume = kapka.simulation.particle_volume(dimension, diameter, h)
         fit = flat_wall_fit(dimension, diameter, h, volume)
-        assert fit.offset == pytest.approx(0.24 * diameter, abs=0.01 * diameter)
+        assert fit.offset == pytest.approx(0.23 * diameter, abs=0.01 * diameter)
         assert 1.5 < fit.gamma < 1.7 and 0.85 < fit.xi < 1.0
 
 

@@ -144,12 +144,16 @@ def flat_wall_fit(dimension: int, diameter: float, h: float, volume: float) -> W
     - a hydrostatic pressure p = p_1 + rho0 g . (x - x_1) pushes it by exactly -g:
       xi T0 = -I - V sum_j grad W_1j (x_1 - x_j)^T along the normal.
 
-    For h = 2 D: delta = 0.24 D, gamma = 1.6 and xi = 1.1 (2D and 3D); the second row is
+    For h = 2 D: delta = 0.23 D, gamma = 1.6 and xi = 0.94 (2D and 3D); the second row is
     then within 0.02% of rho0.
     """
     q, half = np.linspace(0.0, 1.0, NODES + 1), half_space_tables(dimension)
+    F = box_tables(dimension)[0]
+    line = F[(-1,) * (dimension - 1) + (slice(None),)]  # F(1, u), as psi_at interpolates it
 
     def table(row, y):
+        if row == 0:  # psi(y) = 1 - F(1, y / h)
+            return 1.0 - float(np.interp(y / h, np.linspace(-1.0, 1.0, NODES + 1), line))
         return float(np.interp(y / h, q, half[row], right=0.0))
 
     def slope(y):  # d psi / dy

@@ -6,8 +6,9 @@ import os
 
 from .schema import Scene, SceneError
 
-# Rough memory one fluid particle needs while simulating: state, sort buffers and two neighbour
-# lists of 64 entries (measured: about 0.7 kB per particle at 100k particles in 3D).
+# Rough memory one fluid particle needs while simulating: state, sort buffers and its neighbour
+# list (measured: 0.47 kB per particle at 1M particles in 3D with the density-map walls;
+# boundary particles add their own lists), with room to spare.
 BYTES_PER_PARTICLE = 800
 
 

@@ -174,6 +174,8 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
         assert row["steps"] >= 4 and row["simulated_s"] > 0
         assert 0 < row["dt_min"] <= row["dt_max"] and row["largest_speed"] < 5.0
         assert row["configuration"]  # what ran, to trace and rerun it
+    assert rows[0]["particles"] == rows[1]["particles"]  # kapka moves the same water
+    assert rows[3]["particles"] == rows[4]["particles"]
     assert run.stdout.count("sanity:") == 5
 
 

@@ -4,7 +4,8 @@ SPlisHSPlasH (the ``pysplishsplash`` package, the ``bench`` extra) runs its bund
 ``DamBreakModel.json`` unchanged but for the particle radius that sets the size: DFSPH at
 0.05 % average density error, CFL step, volume-map walls (Bender et al. 2019); a second row
 runs the same scene with its Akinci 2012 boundary particles. kapka runs its copy of that
-geometry, the built-in scene ``dam_break_box``, with its own walls. Every run happens in a
+geometry, the built-in scene ``dam_break_box``, with its own walls and as many particles as
+SPlisHSPlasH sampled (the same water). Every run happens in a
 fresh process and folder (so SPlisHSPlasH builds its volume map, which it caches, every time)
 and prints a sanity line (steps, time-step range, largest speed, average density error) so a
 broken start shows. The average density error is measured alike in both codes: the mean
@@ -126,22 +127,34 @@ def measure_splishsplash(
     )
 
 
-def measure_kapka(particles: int, duration: float, solver: str = "dfsph") -> dict:
+def measure_kapka(
+    particles: int, duration: float, solver: str = "dfsph", per_axis: int | None = None
+) -> dict:
     """kapka's ``solver`` on ``dam_break_box``, SPlisHSPlasH's geometry, at ``particles``
-    (WCSPH at ``WCSPH_STIFFNESS``)."""
+    (WCSPH at ``WCSPH_STIFFNESS``). With ``per_axis`` the block holds that many particles
+    along each axis, centred where the scene's block is: SPlisHSPlasH fills the block with
+    one particle fewer per axis than kapka's lattice (27,000 against 29,791 at 30k), so the
+    comparison gives kapka the particles SPlisHSPlasH simulated, and the same water."""
     import numpy as np
 
     from .scene import load_scene
     from .simulation import Simulation
 
+    radius = radius_for(particles)
     overrides = {
-        "fluid.particle_radius": radius_for(particles),
+        "fluid.particle_radius": radius,
         "simulation.duration": duration,
         "simulation.output_rate": 1.0 / duration,  # two frames: start and end
         "simulation.solver": solver,
         "fluid.stiffness": WCSPH_STIFFNESS,
     }
+    if per_axis is not None:
+        block = load_scene("dam_break_box").blocks[0]
+        size = per_axis * 2.0 * radius
+        lower = [(lo + hi - size) / 2 for lo, hi in zip(block.min, block.max, strict=True)]
+        overrides["blocks"] = [{"min": lower, "count": [per_axis] * 3}]
     warm = {**overrides, "fluid.particle_radius": 0.1, "simulation.duration": 0.01}
+    warm.pop("blocks", None)  # the scene's own block, coarse
     Simulation(load_scene("dam_break_box", warm)).run()  # load the compiled kernels first
     scene = load_scene("dam_break_box", overrides)
     started = time.perf_counter()
@@ -243,11 +256,13 @@ def run_comparison(sizes: list[int], duration: float, records: Path, child) -> l
     for n in sizes:
         print(f"\n~{n:,} particles (radius {radius_for(n):.4f} m)")
         for solver, boundaries in (("dfsph", tuple(BOUNDARIES)), ("wcsph", ("volume maps",))):
-            kapka = child("bench_splishsplash:measure_kapka", n, duration, solver)
-            runs = [kapka] + [
+            baselines = [
                 child("bench_splishsplash:measure_splishsplash", n, duration, boundary, solver)
                 for boundary in boundaries
             ]
+            per_axis = round(baselines[0]["particles"] ** (1 / 3))
+            kapka = child("bench_splishsplash:measure_kapka", n, duration, solver, per_axis)
+            runs = [kapka] + baselines
             for row in runs:
                 row["target"] = n
                 label = f"{row['code']}, {row['boundary']}"

@@ -160,11 +160,12 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
         "DFSPH's pressure is rho0 times the solvers' kappa, Lagrange multipliers of a "
         "Jacobi iteration stopped at 0.01% density error: not a converged field. IISPH's is "
-        "its pressure Poisson equation's, within 3% of rho0 g H from the fourth layer up away "
+        "its pressure Poisson equation's, within 5% of rho0 g H from the fourth layer up away "
         "from the side walls at this resolution; at 0.1% tolerance it is not converged on "
         "finer columns (tests/test_iisph.py, the manual). Under both, the layer "
-        "against the floor, pushed by Akinci's wall term with the particle's own pressure "
-        "alone, reads about twice its value: the boundary's doing, not the solvers'.",
+        "against the floor, pushed by the wall's term with the particle's own pressure "
+        "alone (density map or boundary particles alike), reads about twice its value: the "
+        "boundary's doing, not the solvers'.",
     )
 
 

@@ -463,9 +463,14 @@ class _JsonProgress:
 
 
 def _print_summary(scene, stats, output: Path, wall: float) -> None:
+    walls = (
+        f"{stats.boundary_particles:,} wall particles"
+        if stats.boundary_particles
+        else f"walls: {scene.walls.method}"
+    )
     lines = [
         f"{stats.status}: {scene.name}, {stats.particles:,} particles "
-        f"({stats.particles_lost} lost), {stats.boundary_particles:,} wall particles",
+        f"({stats.particles_lost} lost), {walls}",
         f"  {stats.steps:,} steps, {stats.simulated_time:.3f} s simulated in "
         f"{stats.wall_time:.1f} s ({wall:.1f} s with set-up), "
         f"{stats.particle_steps_per_second / 1e6:.2f} M particle-steps/s",

@@ -5,7 +5,7 @@ WCSPH (2017, Algorithm 2, in SPlisHSPlasH's order):
 
 1. with the positions of the step, the densities rho_i and the factor
    alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2)  (2017, Eq. 12,
-   volumes V_j = m_j / rho0, wall particles in the first sum only);
+   volumes V_j = m_j / rho0, the wall's gradient in the first sum only);
 2. the divergence solver drives D rho / Dt to zero (2017, Eq. 15-17);
 3. non-pressure forces, the CFL time step, v* = v + dt a;
 4. the density solver drives the predicted density rho* = rho + dt D rho / Dt to rho0

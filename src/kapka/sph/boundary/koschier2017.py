@@ -2,9 +2,10 @@
 boundary handling"), evaluated exactly for the scene's boxes: no boundary particles.
 
 The wall's share of a fluid particle's density is the kernel integral over the solid,
-rho_i = sum_j m_j W_ij + rho0 Psi(x_i),  Psi(x) = int_solid W(x - y) dy  (2017, Eq. 7 with
-their gamma = 1 inside the solid), the continuum limit of Akinci's sum_b V_b W_ib; its
-gradient grad Psi replaces sum_b V_b grad W_ib in the pressure terms. The solid is the outside
+rho_i = sum_j m_j W_ij + gamma rho0 Psi(x_i),  Psi(x) = int_solid W(x - y) dy  (2017, Eq. 7
+with their smoothing function 1 inside the solid), the continuum limit of Akinci's
+sum_b V_b W_ib; its gradient gamma grad Psi replaces sum_b V_b grad W_ib in the pressure
+terms (gamma: see the end). The solid is the outside
 of the container plus the obstacles (clipped to the container, overlaps counted once), a sum
 of axis-aligned boxes with signs, and over a box Psi is a signed sum of the kernel's
 distribution function at the box's corners (kapka.sph.boundary.kernel_integrals): no grid of
@@ -17,7 +18,7 @@ T1 = int grad W (x - y)^T / (|x - y|^2 + 0.01 h^2), scaled together so that thei
 to the exact Psi (a corner is not counted twice):
 
 - WCSPH's wall pressure with the hydrostatic mirror p_b = p_i + rho_i g . (x_b - x_i) of
-  kapka.sph.boundary.akinci2012: -rho0 / rho_i^2 (2 p_i grad Psi - rho_i T0 g);
+  kapka.sph.boundary.akinci2012: -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g);
 - friction (Akinci 2012, Eq. 11, in the continuum): 2 (d + 2) walls.viscosity T1 v_i.
 
 A fluid particle that ends up inside a solid is put back on its surface and loses the velocity
@@ -102,13 +103,13 @@ class Koschier2017:
         project_out(x, v, lower, upper, self.obstacles, self.dimension)
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
-        """out_i = Psi(x_i) (float64), written where count_i > 0 only."""
+        """out_i = gamma Psi(x_i) (float64), written where count_i > 0 only."""
         grad = np.empty((0, 3))
         psi_sums(x, self.near, *self._boxes, self.fit.gamma, False, out, grad)
 
     def volume_and_gradient_sums(self, x: np.ndarray, out: np.ndarray, grad: np.ndarray) -> None:
-        """out_i = Psi(x_i) and grad_i = grad Psi(x_i) (float64), written where count_i > 0
-        only."""
+        """out_i = gamma Psi(x_i) and grad_i = gamma grad Psi(x_i) (float64), written where
+        count_i > 0 only."""
         psi_sums(x, self.near, *self._boxes, self.fit.gamma, True, out, grad)
 
     def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
@@ -368,8 +369,9 @@ def wall_forces(
     x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
     mat, with_pressure, out
 ):  # fmt: skip
-    """The wall's pressure push -rho0 / rho_i^2 (2 p_i grad Psi - xi rho_i T0 g) (if
-    ``with_pressure``) and friction 2 (d + 2) nu_wall T1 v_i of the particles ``near``."""
+    """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) (if
+    ``with_pressure``) and friction 2 (d + 2) nu_wall gamma T1 v_i of the particles ``near``,
+    T0 and T1 summed over the faces within reach and scaled so that their psi is Psi."""
     h = mat.h
     friction = 2.0 * (dimension + 2) * mat.wall_viscosity * inv_h * inv_h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z

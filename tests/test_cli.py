@@ -190,3 +190,33 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
 )
 def test_bad_bench_options_are_one_line_errors(args, fragment):
     assert_one_line_error(kapka_cli("bench", "--no-compile-timing", *args), fragment)
+
+
+def test_bench_runs_kapka_alone_above_the_baseline_limit(tmp_path, monkeypatch, capsys):
+    """Above BASELINE_LIMIT particles the comparison skips SPlisHSPlasH and says so."""
+    from kapka import bench_splishsplash
+
+    calls = []
+
+    def child(kind, *args):
+        calls.append(kind)
+        return bench_splishsplash._record(
+            code="kapka DFSPH",
+            boundary="density map",
+            configuration={},
+            particles=args[0],
+            simulated=0.1,
+            run_wall=1.0,
+            setup=0.1,
+            dts=[0.01] * 10,
+            iterations=[2] * 10,
+            speed=1.0,
+            errors=[1e-4] * 10,
+        )
+
+    monkeypatch.setattr(bench_splishsplash, "BASELINE_LIMIT", 1000)
+    rows = bench_splishsplash.run_comparison([2000], 0.1, tmp_path / "r.jsonl", child)
+    assert calls == ["bench_splishsplash:measure_kapka"] * 2  # DFSPH and WCSPH, no baseline
+    assert (
+        len(rows) == 2 and "SPlisHSPlasH skipped above 1,000 particles" in capsys.readouterr().out
+    )

@@ -26,6 +26,7 @@ SCENE = "DamBreakModel.json"
 BLOCK_VOLUME = 1.0  # m^3, the scene's fluid block
 BOUNDARIES = {"volume maps": 2, "Akinci": 0}  # SPlisHSPlasH's boundaryHandlingMethod
 WALLS = {"koschier2017": "density map", "akinci2012": "Akinci particles"}  # kapka's
+BASELINE_LIMIT = 300_000  # particles; above, kapka runs alone
 # WCSPH rows: both codes with the linear EOS p = k (rho/rho0 - 1) of SPlisHSPlasH's bundled
 # WCSPH scene, at the stiffness k >= rho0 (10 sqrt(2 g H))^2 that kapka asks for this 1 m
 # column, so that both reach about 1% average density error
@@ -255,12 +256,18 @@ def run_comparison(sizes: list[int], duration: float, records: Path, child) -> l
     rows = []
     for n in sizes:
         print(f"\n~{n:,} particles (radius {radius_for(n):.4f} m)")
+        alone = n > BASELINE_LIMIT
+        if alone:
+            print(
+                f"  SPlisHSPlasH skipped above {BASELINE_LIMIT:,} particles (at its 0.5-1 M "
+                "particle-steps/s a simulated second takes it hours): kapka alone, on its lattice"
+            )
         for solver, boundaries in (("dfsph", tuple(BOUNDARIES)), ("wcsph", ("volume maps",))):
             baselines = [
                 child("bench_splishsplash:measure_splishsplash", n, duration, boundary, solver)
-                for boundary in boundaries
+                for boundary in (() if alone else boundaries)
             ]
-            per_axis = round(baselines[0]["particles"] ** (1 / 3))
+            per_axis = round(baselines[0]["particles"] ** (1 / 3)) if baselines else None
             kapka = child("bench_splishsplash:measure_kapka", n, duration, solver, per_axis)
             runs = [kapka] + baselines
             for row in runs:

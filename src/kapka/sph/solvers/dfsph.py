@@ -33,11 +33,10 @@ import numpy as np
 from numba import njit, prange
 
 from ..fields import Field
-from ..kernels import kernel_grad_factor
 from ..material import Material
 from ..setting import setting
 from .incompressible import IncompressibleSolver
-from .pressure_terms import apply_kappa
+from .pressure_terms import apply_kappa, divergence_at
 
 MIN_ITERATIONS = 2  # as SPlisHSPlasH's minIterations
 RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 2014, Sec. 3.2)
@@ -82,14 +81,7 @@ def error_and_kappa_step(
     scale = 1.0 / (dt * dt) if density else 1.0 / dt
     error = 0.0
     for i in prange(v.shape[0]):
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
-        rate = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
-            g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
-            rate += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
+        rate = divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad)
         if density:
             source = rho_ratio[i] - 1.0 + dt * rate
         else:

@@ -66,19 +66,25 @@ def density_and_factor(
         alpha[i] = 1.0 / denominator if denominator > 1e-9 else 0.0
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad):
+    """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . sum_b V_b grad W_ib."""
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+    total = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+        g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        total += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
+    return total
+
+
 @njit(cache=True, parallel=True, fastmath=True)
 def velocity_divergence(v, x, nbr, count, volume, inv_h, sigma, wall_grad, out):
-    """D(rho/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . sum_b V_b grad W_ib."""
+    """out_i = D(rho_i/rho0)/Dt of every particle (:func:`divergence_at`)."""
     for i in prange(v.shape[0]):
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
-        total = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
-            g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
-            total += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
-        out[i] = total
+        out[i] = divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad)
 
 
 @njit(cache=True, parallel=True, fastmath=True)

@@ -379,7 +379,9 @@ def wall_forces(
         i = near[m]
         x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
         v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
-        psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
+        psi, d0, d1, d2 = psi_at(  # grad Psi only for the pressure push
+            x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, with_pressure
+        )
         weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
         t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
         t1 = 0.0

@@ -25,7 +25,6 @@ from pathlib import Path
 SCENE = "DamBreakModel.json"
 BLOCK_VOLUME = 1.0  # m^3, the scene's fluid block
 BOUNDARIES = {"volume maps": 2, "Akinci": 0}  # SPlisHSPlasH's boundaryHandlingMethod
-WALLS = {"koschier2017": "density map", "akinci2012": "Akinci particles"}  # kapka's
 BASELINE_LIMIT = 300_000  # particles; above, kapka runs alone
 # WCSPH rows: both codes with the linear EOS p = k (rho/rho0 - 1) of SPlisHSPlasH's bundled
 # WCSPH scene, at the stiffness k >= rho0 (10 sqrt(2 g H))^2 that kapka asks for this 1 m
@@ -176,7 +175,7 @@ def measure_kapka(
     run_wall = time.perf_counter() - run_started
     return _record(
         code=f"kapka {solver.upper()}",
-        boundary=WALLS[scene.walls.method],
+        boundary=sim.boundary.label,
         configuration=scene.to_dict(),
         particles=sim.particle_count,
         simulated=sim.time,

@@ -133,8 +133,7 @@ class Walls:
     method: str = setting(
         "koschier2017",
         "",
-        "boundary method: koschier2017 (the solids' kernel integral, a density map, Koschier "
-        "& Bender 2017) or akinci2012 (boundary particles, Akinci et al. 2012)",
+        "boundary method: " + ", ".join(f"{name} ({b.title})" for name, b in BOUNDARIES.items()),
         choices=tuple(BOUNDARIES),
     )
     layers: int = setting(

@@ -18,7 +18,9 @@ The three write ``out`` (and ``grad``) only where ``count`` > 0, and the fluid k
 them only there: most particles are far from a wall, and touching their rows cost the WCSPH
 step 1% (measured on the 28k-particle dam break).
 
-Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks it.
+Each class also names itself: ``title`` (the scene field's description) and ``label`` (the
+benchmark's rows). Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks
+it.
 """
 
 from .akinci2012 import Akinci2012

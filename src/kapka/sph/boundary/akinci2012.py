@@ -34,6 +34,9 @@ from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid
 class Akinci2012:
     """Boundary particles of the container and the obstacles, with their volumes."""
 
+    title = "boundary particles, Akinci et al. 2012"
+    label = "Akinci particles"  # in benchmark rows
+
     def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
         layers = scene.walls.layers
         c = scene.container

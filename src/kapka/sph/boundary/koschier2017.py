@@ -48,6 +48,9 @@ from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum
 class Koschier2017:
     """The container and obstacles as signed boxes, with the kernel's integral tables."""
 
+    title = "the solids' kernel integral, a density map, Koschier & Bender 2017"
+    label = "density map"  # in benchmark rows
+
     def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
         d = material.dimension
         self.h = material.h

@@ -10,8 +10,10 @@ the place of m_j / rho_j and the wall's velocity is zero (Akinci et al. 2012).
 
 from numba import njit
 
+SOFTENING = 0.01  # the 0.01 h^2 in the denominator, which keeps close pairs finite
+
 
 @njit(cache=True, fastmath=True, inline="always")
 def monaghan_pair(v_dot_x, r2, h2, volume_j, grad_factor, dimension):
     """Scalar s with the pair's contribution lap v_i += s * x_ij (grad W_ij = grad_factor x_ij)."""
-    return 2.0 * (dimension + 2) * volume_j * v_dot_x / (r2 + 0.01 * h2) * grad_factor
+    return 2.0 * (dimension + 2) * volume_j * v_dot_x / (r2 + SOFTENING * h2) * grad_factor

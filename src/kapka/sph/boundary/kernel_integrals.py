@@ -25,10 +25,10 @@ import numpy as np
 from numba import njit
 
 from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
+from ..viscosity import SOFTENING
 
 NODES = 96  # table intervals over [-1, 1] (box tables) or [0, 1] (half-space tables)
 FINE = 2  # midpoint samples per table interval in each direction
-VISCOUS_EPSILON = 0.01  # the 0.01 h^2 of Monaghan's Laplacian (kapka.sph.viscosity)
 
 
 @njit(cache=True)
@@ -94,7 +94,7 @@ def half_space_tables(dimension: int) -> np.ndarray:
     r2 = sn2 + (radial**2)[None, :]
     w = _kernel_on(normal, radial)
     g = _kernel_on(normal, radial, grad=True)
-    damp = 1.0 / (r2 + VISCOUS_EPSILON)
+    damp = 1.0 / (r2 + SOFTENING)
     integrands = [w, g * sn2, g * tangent2[None, :], g * sn2 * damp, g * tangent2[None, :] * damp]
     rows = np.zeros((len(integrands), NODES + 1))
     for row, f in zip(rows, integrands, strict=True):

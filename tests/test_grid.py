@@ -79,6 +79,27 @@ def test_cross_set_search_matches_brute_force():
     assert [set(nbr[i, : count[i]]) for i in range(300)] == brute_force(fluid, walls_sorted, h)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from([2, 3]), st.integers(0, 2**31))
+def test_the_grid_covers_just_the_occupied_cells_and_queries_beyond_them_still_match(
+    dimension, seed
+):
+    rng = np.random.default_rng(seed)
+    h = 0.1
+    cluster = rng.uniform(0.3, 0.5, size=(80, 3)).astype(np.float32)  # a corner of the domain
+    queries = rng.uniform(0, 1, size=(120, 3)).astype(np.float32)  # anywhere in it
+    if dimension == 2:
+        cluster[:, 2] = queries[:, 2] = 0.0
+    domain = GridGeometry.covering([0.0] * dimension, [1.0] * dimension, h / 2, dimension)
+    search = NeighbourSearch(domain, h)
+    _, order, start = search.sort(cluster)
+    assert search.geometry.cell_count < domain.cell_count / 4
+    assert start.shape[0] == search.geometry.cell_count + 1
+    sorted_cluster = np.ascontiguousarray(cluster[order])
+    nbr, count = search.neighbours(queries, sorted_cluster, start)
+    assert [set(nbr[i, : count[i]]) for i in range(120)] == brute_force(queries, sorted_cluster, h)
+
+
 def test_counting_sort_groups_cells_in_order():
     geometry = GridGeometry.covering([0, 0], [1, 1], 0.1, 2)
     search = NeighbourSearch(geometry, 0.2)
@@ -88,11 +109,13 @@ def test_counting_sort_groups_cells_in_order():
     _, order, start = search.sort(x)
     sorted_x = np.empty_like(x)
     gather_rows(x, order, sorted_x)
-    cell = np.floor(sorted_x[:, 0] / 0.1) * geometry.dims[1] + np.floor(sorted_x[:, 1] / 0.1)
+    grid = search.geometry  # the block of cells the points occupy
+    local = np.floor((sorted_x[:, :2] - grid.origin[:2]) / 0.1)
+    cell = local[:, 0] * grid.dims[1] + local[:, 1]
     assert np.all(np.diff(cell) >= 0)
     assert np.all(np.diff(order)[np.diff(cell) == 0] > 0)  # a cell keeps the points' order
     assert start[-1] == 500 and OUTSIDE == -1
-    counts = np.bincount(cell.astype(int), minlength=geometry.cell_count)
+    counts = np.bincount(cell.astype(int), minlength=grid.cell_count)
     np.testing.assert_array_equal(np.diff(start), counts)
     again = search.sort(x)  # the buffers are reused: the same answer again
     np.testing.assert_array_equal(again[1], order)

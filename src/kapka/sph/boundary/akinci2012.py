@@ -67,7 +67,7 @@ class Akinci2012:
 
     def find_neighbours(self, x: np.ndarray) -> None:
         """Wall neighbours of every fluid particle (call after each sort of the fluid)."""
-        g = self.search.geometry
+        g = self.search.domain
         if self._cells.shape[0] != x.shape[0]:
             self._cells = np.empty(x.shape[0], np.int64)
         cell_indices(x, g.origin, 1.0 / g.cell_size, g.dims, self._cells)

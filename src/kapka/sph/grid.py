@@ -161,6 +161,9 @@ def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h
             cy0, cy1 = y0, y1
             run0, run1 = max(gz - reach, 0), min(gz + reach, dims[2] - 1)
         k = 0
+        if run0 > run1:  # a query beyond the grid's cells along the run: nothing in reach
+            count[i] = 0
+            continue
         for cx in range(max(gx - reach, 0), min(gx + reach + 1, dims[0])):
             for cy in range(cy0, cy1 + 1):
                 row = (cx * dims[1] + cy) * dims[2]

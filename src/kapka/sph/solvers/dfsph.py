@@ -112,6 +112,11 @@ class DFSPH(IncompressibleSolver):
         self.divergence_error = 0.0
         self._dt_limit: float | None = None  # step cap while recovering from a rejection
 
+    def start_from(self, pressure: np.ndarray) -> None:
+        """The density solver's kappa = p / rho0; the divergence solver's starts at zero."""
+        self.kappa_density = (pressure / self.sim.material.rest_density).astype(np.float32)
+        self.kappa_divergence = np.zeros_like(self.kappa_density)
+
     def step(self, mat: Material, max_dt: float | None) -> float:
         """Bender & Koschier 2017, Algorithm 2."""
         sim, s = self.sim, self.settings

@@ -89,6 +89,10 @@ class IISPH(IncompressibleSolver):
         super().__init__(sim, settings)
         self.pressure = np.zeros(0, np.float32)  # p of the last step, for the warm start
 
+    def start_from(self, pressure: np.ndarray) -> None:
+        """The warm start's last pressure, such that its first guess is ``pressure``."""
+        self.pressure = (pressure / WARM_START).astype(np.float32)
+
     def step(self, mat: Material, max_dt: float | None) -> float:
         sim = self.sim
         t = time.perf_counter()

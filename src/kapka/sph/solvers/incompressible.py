@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from ..density import summation_density
+from ..hydrostatic import hydrostatic_pressure
 from ..material import Material
 from .base import Solver
 from .pressure_terms import density_and_factor
@@ -44,12 +45,29 @@ class IncompressibleSolver(Solver):
         )
 
     def initial_density(self, mat: Material) -> None:
-        """Summation densities; no pressure before the first solve."""
+        """Summation densities, and the hydrostatic pressure of the fluid resting on a solid
+        (kapka.sph.hydrostatic), from which the first pressure solve starts."""
         sim = self.sim
         wall_sum = self.buffer("wall_sum", (sim.particle_count,))
         sim.boundary.volume_sums(sim.x, wall_sum)
         summation_density(sim.x, sim.nbr, sim.count, wall_sum, sim.boundary.count, mat, sim.rho)
-        sim.p[:] = 0.0
+        gravity = sim.gravity_at(sim.time)
+        sim.p[:] = hydrostatic_pressure(
+            sim.scene,
+            sim.x,
+            sim.v,
+            sim.rho,
+            sim.nbr,
+            sim.count,
+            gravity,
+            sim.diameter,
+            mat.rest_density,
+        )
+        self.start_from(sim.p)
+
+    def start_from(self, pressure: np.ndarray) -> None:
+        """Set the carried state so that the first solve starts from ``pressure``."""
+        raise NotImplementedError
 
     def prepare(self) -> None:
         """Densities (into ``sim.rho`` too), factors alpha and the wall's gradient sums of this

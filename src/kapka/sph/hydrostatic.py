@@ -129,14 +129,14 @@ def hydrostatic_pressure(
     below = x[lowest].astype(float) + diameter * down
     supported = np.repeat(solid_at(scene, below), np.diff(np.append(np.flatnonzero(first), n)))
     resting = ~np.any(v[order] != 0.0, axis=1)
+    in_columns = np.empty(n)
+    _column_depths(column, height, resting, supported, diameter, in_columns)
     depth = np.empty(n)
-    _column_depths(column, height, resting, supported, diameter, depth)
+    depth[order] = in_columns
     surface = rho < SURFACE * rest_density
     distance = np.empty(n)
     surface_distance(x, nbr, count, surface, distance)
-    depth_of = np.empty(n)
-    depth_of[order] = depth
-    depth_of = np.minimum(depth_of, distance + 0.5 * diameter)
-    pressure[:] = np.where(depth_of >= 0.0, rest_density * size * depth_of, 0.0)
+    depth = np.minimum(depth, distance + 0.5 * diameter)  # -1 (no pressure) stays -1
+    pressure[:] = np.where(depth >= 0.0, rest_density * size * depth, 0.0)
     pressure[surface] = 0.0
     return pressure

@@ -16,7 +16,11 @@ Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whos
 correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b kappa_i grad W_ib),
 stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``). kappa is
 kept non-negative (a projected Jacobi iteration, so that a free surface never pulls), and each
-solver's kappa of the last step warm-starts the next (2017, Sec. 4.3). The fluid's pressure is
+solver's kappa of the last step warm-starts the next (2017, Sec. 4.3), except at the free
+surface (rho below ``SURFACE`` rho0), where pressure carried into a new configuration threw the
+fluid running up the back wall of SPlisHSPlasH's dam break faster than it came (at 100k
+particles 200 steps and 0.004% density error with it, 184 steps, 20% less wall time and
+0.014% without; SPlisHSPlasH keeps it only where the fluid compresses). The fluid's pressure is
 p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver).
 
 When the density solver runs out of iterations the step is rejected and halved (pressure could
@@ -33,6 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..fields import Field
+from ..hydrostatic import SURFACE
 from ..material import Material
 from ..setting import setting
 from .incompressible import IncompressibleSolver
@@ -177,6 +182,7 @@ class DFSPH(IncompressibleSolver):
         fewest = 0 if density else int(np.ceil(self.full_neighbourhood / 2))
         if not density:
             kappa_total[sim.count < fewest] = 0.0
+        kappa_total[self.rho_ratio < SURFACE] = 0.0  # no pressure carried at the surface
         if kappa_total.any():  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)
         step = self.buffer("kappa_step", (n,), np.float32)

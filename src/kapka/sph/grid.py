@@ -79,18 +79,20 @@ def cell_indices(x, origin, inv_cell, dims, out):
         out[i] = (gx * dims[1] + gy) * dims[2] + gz if inside else OUTSIDE
 
 
+@njit(cache=True, inline="always")
+def _cell_coords(c, dims):
+    """Integer cell coordinates (gx, gy, gz) of the flattened cell index c."""
+    return c // (dims[1] * dims[2]), (c // dims[2]) % dims[1], c % dims[2]
+
+
 @njit(cache=True, parallel=True)
 def cell_bounds(cells, dims):
     """Lowest and highest cell coordinates (3,) of the flattened cell indices ``cells``
     (none OUTSIDE, at least one)."""
     lo0 = lo1 = lo2 = np.iinfo(np.int64).max
     hi0 = hi1 = hi2 = -1
-    plane = dims[1] * dims[2]
     for i in prange(cells.shape[0]):
-        c = cells[i]
-        gx = c // plane
-        gy = (c // dims[2]) % dims[1]
-        gz = c % dims[2]
+        gx, gy, gz = _cell_coords(cells[i], dims)
         lo0 = min(lo0, gx)
         lo1 = min(lo1, gy)
         lo2 = min(lo2, gz)
@@ -104,12 +106,9 @@ def cell_bounds(cells, dims):
 def reindex_cells(cells, dims, lower, block_dims):
     """Flattened indices of ``cells`` (of a grid of ``dims``) in its block of cells from
     ``lower`` with ``block_dims``."""
-    plane = dims[1] * dims[2]
     for i in prange(cells.shape[0]):
-        c = cells[i]
-        gx = c // plane - lower[0]
-        gy = (c // dims[2]) % dims[1] - lower[1]
-        gz = c % dims[2] - lower[2]
+        gx, gy, gz = _cell_coords(cells[i], dims)
+        gx, gy, gz = gx - lower[0], gy - lower[1], gz - lower[2]
         cells[i] = (gx * block_dims[1] + gy) * block_dims[2] + gz
 
 

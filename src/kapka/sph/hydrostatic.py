@@ -16,11 +16,14 @@ The depth is capped by the distance to the nearest free-surface particle (plus h
 diameter), so that next to a free side face, as at a dam break's column, the pressure falls
 to zero sideways too instead of pushing that face out with the full head; the solvers then
 find the actual pressure from there. On Martin & Moyce's column (kapka validate's dam break)
-this took DFSPH's largest front error from 4.0% / 6.6% (a/50, a/100) to 2.9% / 3.3%.
+this took DFSPH's largest front error from 4.0% / 6.6% (a/50, a/100) to 2.9% / 3.3% (4.3% /
+4.2% with DFSPH's later rule of carrying no pressure at the free surface).
 """
 
 import numpy as np
 from numba import njit
+
+from .boundary.sampling import inside_box
 
 GAP = 1.5  # diameters between two particles of a column that end its resting segment
 SURFACE = 0.99  # a particle this short of the rest density or more is at the free surface
@@ -92,13 +95,10 @@ def _perpendicular_basis(down: np.ndarray, dimension: int) -> np.ndarray:
 
 def solid_at(scene, points: np.ndarray) -> np.ndarray:
     """True for the points outside the container or inside an obstacle (the scene's solids)."""
-    d = scene.dimension
-    p = points[:, :d]
     c = scene.container
-    solid = np.any(p < np.asarray(c.min), axis=1) | np.any(p > np.asarray(c.max), axis=1)
+    solid = ~inside_box(points, c.min, c.max)
     for obstacle in scene.obstacles:
-        lo, hi = np.asarray(obstacle.min), np.asarray(obstacle.max)
-        solid |= np.all(p >= lo, axis=1) & np.all(p <= hi, axis=1)
+        solid |= inside_box(points, obstacle.min, obstacle.max)
     return solid
 
 

@@ -40,5 +40,8 @@ def compressed_blob(dimension, solver="wcsph"):
             "fluid.surface_tension": 0.1,
             "simulation.duration": 0.02,
             "simulation.solver": solver,
+            # the incompressible solvers hold no compression energy: the compressed start's
+            # release is not in their budget
+            "simulation.max_energy_gain": 0.05 if solver == "wcsph" else 10.0,
         },
     )

@@ -83,7 +83,7 @@ def test_solver_tables_come_from_the_registry_and_round_trip():
 
     scene = load_scene("cube", {"iisph.max_error": 5e-4, "simulation.solver": "iisph"})
     assert scene.solver_settings("iisph").max_error == 5e-4
-    assert scene.solver_settings("wcsph") is None  # WCSPH has no table of its own
+    assert scene.solver_settings("wcsph").artificial_viscosity == 0.02  # its default
     keys = {f.key for f in schema()}
     for name, solver in SOLVERS.items():
         if solver.Settings is not None:

@@ -24,6 +24,18 @@ def test_particle_leaving_the_domain_is_removed_and_counted(tmp_path, tiny_cube)
         assert rec.info().summary["particles_lost"] == 2
 
 
+def test_losing_more_than_max_lost_fails_the_run(tmp_path, tiny_cube):
+    tiny_cube.walls.method = "akinci2012"
+    sim = kapka.Simulation(tiny_cube)
+    n = sim.particle_count
+    tiny_cube.simulation.max_lost = 1.5 / n  # one particle may go, not two
+    sim.x[:2] = [5.0, 5.0, 5.0]
+    with pytest.raises(kapka.SimulationBlowup, match=rf"2 of {n} particles left the container"):
+        kapka.simulate(tiny_cube, tmp_path / "lost.nk", simulation=sim)
+    with kapka.Recording.open(tmp_path / "lost.nk") as rec:
+        assert rec.status == "failed"
+
+
 def test_nan_velocity_stops_the_run_naming_step_and_time(tiny_cube):
     sim = kapka.Simulation(tiny_cube)
     for _ in range(3):

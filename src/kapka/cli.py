@@ -478,6 +478,8 @@ def _print_summary(scene, stats, output: Path, wall: float) -> None:
         f"(largest average {100 * stats.max_mean_density_error:.3f}%)",
         f"  recording: {output} ({stats.frames} frames)",
     ]
+    if stats.wall_crossings:
+        lines.append(f"  {stats.wall_crossings:,} times a particle ended a step inside a wall")
     if stats.particles_lost:
         lines.append(
             f"  warning: {stats.particles_lost} particles left the domain and were removed"

@@ -16,12 +16,13 @@ import numpy as np
 from .scene import Scene
 from .sph import probes
 from .sph.boundary import BOUNDARIES
-from .sph.boundary.sampling import inside_box
+from .sph.boundary.sampling import count_in_solids, inside_box
 from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
 from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
 from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
 from .sph.solvers import SOLVERS
+from .sph.surface_tension import becker_cohesion_energy
 from .sph.time_step import max_norms, stable_time_step
 
 PHASES = ("neighbours", "density", "forces", "pressure solve", "integrate")
@@ -69,6 +70,7 @@ class RunStats:
     simulated_time: float = 0.0
     wall_time: float = 0.0
     particles_lost: int = 0
+    wall_crossings: int = 0  # particle-steps a fluid particle ended inside a solid
     max_density_error: float = 0.0  # largest (rho_i - rho0)/rho0 of any particle at any step
     max_mean_density_error: float = 0.0  # largest average compression over the steps
     phase_time: dict = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
@@ -93,6 +95,28 @@ def lattice(lower, upper, spacing: float, count=None) -> np.ndarray:
     for a in range(d):
         points[:, a] = mesh[a].ravel()
     return points
+
+
+def mechanical_energy(x, v, mass: float, gravity, floor) -> float:
+    """Kinetic plus gravitational energy (J) of equal particles, the potential measured from
+    ``floor`` (a point of the container's lowest level), with d = 3 components (z = 0 in 2D)."""
+    kinetic = 0.5 * mass * float(np.square(v, dtype=np.float64).sum())
+    height = (np.asarray(x, np.float64) - floor) @ np.asarray(gravity, np.float64)
+    return kinetic - mass * float(height.sum())
+
+
+def _obstacle_corners(obstacles) -> np.ndarray:
+    """The obstacles' corners as an array (k, 2, 3), z = 0 in 2D."""
+    corners = np.zeros((len(obstacles), 2, 3))
+    for k, o in enumerate(obstacles):
+        corners[k, 0, : len(o.min)] = o.min
+        corners[k, 1, : len(o.max)] = o.max
+    return corners
+
+
+def lowest_corner(lower, upper, gravity) -> np.ndarray:
+    """The corner of the box [lower, upper] (3 components) lowest along ``gravity``."""
+    return np.where(np.asarray(gravity) > 0.0, upper, lower).astype(np.float64)
 
 
 def lattice_neighbours(dimension: int, diameter: float, h: float) -> int:
@@ -138,6 +162,7 @@ class Simulation:
             stiffness=f.stiffness,
             exponent=f.tait_exponent if f.eos == "tait" else 1.0,
             viscosity=f.viscosity,
+            artificial_viscosity=0.0,  # set by a solver that uses it
             wall_viscosity=scene.walls.viscosity,
             surface_tension=f.surface_tension,
             gravity_x=self.gravity_vector[0],
@@ -148,6 +173,7 @@ class Simulation:
             dimension=d,
         )
         self._init_fluid()
+        self.initial_count = self.particle_count
         c = scene.container
         reach = scene.walls.layers * diameter + self.h
         lower = np.asarray(c.min, float) - reach
@@ -169,6 +195,11 @@ class Simulation:
             particles=self.particle_count, boundary_particles=self.boundary.x.shape[0]
         )
         self.last_dt = 0.0
+        c = scene.container
+        lower, upper = (np.array([*v, 0.0, 0.0][:3], float) for v in (c.min, c.max))
+        self.floor = lowest_corner(lower, upper, self.gravity_vector)
+        self._solids = (lower, upper, _obstacle_corners(scene.obstacles), d)
+        self.initial_energy: float | None = None  # set with the first densities
 
     # ------------------------------------------------------------------ set-up
 
@@ -215,11 +246,13 @@ class Simulation:
     def find_neighbours(self) -> None:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
+        self.stats.wall_crossings += count_in_solids(self.x, *self._solids)
         self.boundary.keep_inside(self.x, self.v)
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             lost = int((~inside).sum())
             self.stats.particles_lost += lost
+            self._check_lost()
             self.x, self.v, self.ids = self.x[inside], self.v[inside], self.ids[inside]
             self.a = self.a[inside]
             self.rho, self.p = self.rho[inside], self.p[inside]
@@ -307,6 +340,53 @@ class Simulation:
                 self.solver.likely_cause("compression"),
             )
         return mean_error
+
+    def energy(self) -> float:
+        """The fluid's energy (J): kinetic, gravitational under the full gravity (from the
+        container's floor), the solver's compression energy and the cohesion's potential
+        (kapka.sph.surface_tension)."""
+        mat = self.material
+        total = mechanical_energy(self.x, self.v, mat.mass, self.gravity_vector, self.floor)
+        total += self.solver.internal_energy()
+        if mat.surface_tension != 0.0 and self.count.shape[0] == self.particle_count:
+            total += becker_cohesion_energy(
+                self.x, self.nbr, self.count, mat.surface_tension, mat.mass, 1.0 / self.h,
+                mat.sigma,
+            )  # fmt: skip
+        return total
+
+    def check_energy(self) -> None:
+        """Stop when the fluid's energy exceeds its initial value by more than
+        ``simulation.max_energy_gain`` of it plus the resolution's band (the whole fluid one
+        particle diameter D higher, or creeping at D per second): a closed tank only loses
+        energy, so a gain is a blow-up in the making, such as spray filling the tank."""
+        start = self.initial_energy
+        now = self.energy()
+        if start is None:
+            self.initial_energy = now
+            return
+        mass = self.material.mass * self.particle_count
+        d = self.diameter
+        band = mass * (self.scene.gravity_size * d + 0.5 * d * d)  # J, with D/(1 s) as speed
+        allowed = self.scene.simulation.max_energy_gain * abs(start) + band
+        if allowed > 0.0 and now - start > allowed:
+            self._blowup(
+                f"the fluid's energy rose from {start:.4g} J to {now:.4g} J, more than the "
+                f"{allowed:.3g} J that simulation.max_energy_gain = "
+                f"{self.scene.simulation.max_energy_gain:g} allows",
+                self.solver.likely_cause("energy"),
+            )
+
+    def _check_lost(self) -> None:
+        lost = self.stats.particles_lost
+        total = self.initial_count
+        bound = self.scene.simulation.max_lost
+        if lost > bound * total:
+            self._blowup(
+                f"{lost} of {total} particles left the container "
+                f"(simulation.max_lost = {100 * bound:g}%)",
+                self.solver.likely_cause("speed"),
+            )
 
     def _check_motion(self, v_max: float, a_max: float) -> None:
         if not (math.isfinite(v_max) and math.isfinite(a_max)):
@@ -408,6 +488,7 @@ class Simulation:
         try:
             if self.steps == 0:
                 self.compute_initial_density()
+                self.check_energy()  # the budget's start
             for index, target in enumerate(self.frame_times()):
                 while self.time < target - 1e-12 * max(1.0, target):
                     self.step(max_dt=target - self.time)
@@ -418,6 +499,7 @@ class Simulation:
                         return stats
                 if abs(self.time - target) < 1e-9 * max(1.0, target):
                     self.time = float(target)
+                self.check_energy()
                 stats.frames = index + 1
                 stats.particles = self.particle_count
                 stats.steps = self.steps

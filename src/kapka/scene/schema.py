@@ -118,6 +118,20 @@ class Settings:
     gravity_ramp: float = setting(
         0.0, "s", "grow gravity smoothly from 0 over this time (settles a fluid at rest)", low=0.0
     )
+    max_energy_gain: float = setting(
+        0.05,
+        "",
+        "stop when kinetic plus potential energy exceeds its initial value by this fraction",
+        low=0.0,
+        low_open=True,
+    )
+    max_lost: float = setting(
+        0.01,
+        "",
+        "stop when more than this fraction of the particles has left the container",
+        low=0.0,
+        high=1.0,
+    )
     solver: str = setting(
         "wcsph",
         "",

@@ -3,6 +3,8 @@
 a_i = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij   (symmetric pressure gradient,
                                                            Koschier et al. 2019, Eq. 31)
       + nu lap v_i                                       (Monaghan 2005, kapka.sph.viscosity)
+      - sum_j m_j Pi_ij grad W_ij                           (WCSPH: Monaghan 1992,
+                                                           kapka.sph.artificial_viscosity)
       - (kappa / m_i) sum_j m_j x_ij W_ij                  (Becker & Teschner 2007, Eq. 8)
       + g + the boundary's pressure push and friction    (computed before, ``wall``).
 
@@ -13,6 +15,7 @@ use this for their non-pressure forces.
 import numpy as np
 from numba import njit, prange
 
+from .artificial_viscosity import monaghan1992_pair
 from .kernels import kernel_grad_factor, kernel_w
 from .surface_tension import becker_cohesion_pair
 from .viscosity import monaghan_pair
@@ -49,6 +52,9 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             if mat.surface_tension != 0.0:
                 s += becker_cohesion_pair(mat.surface_tension, 1.0, kernel_w(r, inv_h, mat.sigma))
             vdx = (vi0 - v[j, 0]) * d0 + (vi1 - v[j, 1]) * d1 + (vi2 - v[j, 2]) * d2
+            s += monaghan1992_pair(
+                mat.artificial_viscosity, vdx, r2, h2, m, 0.5 * (rho[i] + rho[j]), g
+            )
             lap = monaghan_pair(vdx, r2, h2, m / rho[j], g, mat.dimension)
             a0 += s * d0
             a1 += s * d1

@@ -60,7 +60,23 @@ def cubic_grad_factor(r, inv_h, sigma):
     return sigma * dwdq * inv_h / r
 
 
+@njit(cache=True, fastmath=True)
+def cubic_tail_moment(r, inv_h, sigma):
+    """int_r^h s W(s) ds, the pair potential behind a force proportional to x_ij W_ij
+    (zero for r >= h; in closed form from the two pieces of the spline)."""
+    q = r * inv_h
+    if q >= 1.0:
+        return 0.0
+    if q >= 0.5:
+        t = 1.0 - q
+        moment = 2.0 * (t**4 / 4.0 - t**5 / 5.0)
+    else:
+        moment = 0.06875 - (1.2 * q**5 - 1.5 * q**4 + 0.5 * q * q) + 0.01875
+    return sigma * moment / (inv_h * inv_h)
+
+
 # The smoothing kernel of every SPH sum in kapka, chosen in this one place.
 kernel_w = cubic_w
 kernel_grad_factor = cubic_grad_factor
+kernel_tail_moment = cubic_tail_moment
 kernel_constant = cubic_constant

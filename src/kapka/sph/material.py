@@ -11,6 +11,7 @@ class Material(NamedTuple):
     stiffness: float
     exponent: float  # 1 = linear EOS, else Tait exponent gamma
     viscosity: float
+    artificial_viscosity: float  # alpha c h of WCSPH's Monaghan 1992 term, 0 otherwise
     wall_viscosity: float
     surface_tension: float
     gravity_x: float  # the gravity vector (m/s^2), z = 0 in 2D; three scalars because a

@@ -4,6 +4,7 @@ at rest on its lattice start at its rest density.
 """
 
 import numpy as np
+from numba import njit, prange
 
 from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
 
@@ -104,6 +105,26 @@ def inside_box(x: np.ndarray, lower, upper, margin: float = 0.0) -> np.ndarray:
     for a in range(d):
         mask &= (x[:, a] > lower[a] - margin) & (x[:, a] < upper[a] + margin)
     return mask
+
+
+@njit(cache=True, parallel=True)
+def count_in_solids(x, lower, upper, obstacles, dimension):
+    """How many points (n, 3) lie outside the box [lower, upper] or inside one of
+    ``obstacles`` (k, 2, 3: lower and upper corners): fluid particles that crossed a wall."""
+    total = 0
+    for i in prange(x.shape[0]):
+        solid = 0
+        for a in range(dimension):
+            if x[i, a] < lower[a] or x[i, a] > upper[a]:
+                solid = 1
+        for k in range(obstacles.shape[0]):
+            inside = 1
+            for a in range(dimension):
+                if x[i, a] <= obstacles[k, 0, a] or x[i, a] >= obstacles[k, 1, a]:
+                    inside = 0
+            solid = max(solid, inside)
+        total += solid
+    return total
 
 
 def _as_xyz(points: np.ndarray) -> np.ndarray:

@@ -58,12 +58,18 @@ class Solver:
         a solver without one (WCSPH)."""
         return None
 
+    def internal_energy(self) -> float:
+        """Energy (J) the solver stores in the fluid's compression; none for an
+        incompressible one."""
+        return 0.0
+
     def speed_limit(self) -> tuple[float, str]:
         """A speed no particle of a sound run reaches, and what it is, for the blow-up check."""
         raise NotImplementedError
 
     def likely_cause(self, trouble: str) -> str:
-        """The likely cause of a blow-up: ``trouble`` is "compression" or "speed"."""
+        """The likely cause of a blow-up: ``trouble`` is "compression", "speed"
+        or "energy"."""
         raise NotImplementedError
 
     def accelerations(self, mat: Material, with_pressure: bool) -> None:

@@ -7,23 +7,42 @@ Two passes a step, both over the neighbour lists:
    (Tait, Becker & Teschner 2007 Eq. 7), clamped at zero so a free surface does not pull
    particles together;
 2. accelerations (kapka.sph.forces): the symmetric pressure gradient, the boundary's push and
-   friction, Monaghan 2005 viscosity, Becker & Teschner 2007 cohesion and gravity;
+   friction, Monaghan 2005 viscosity, Monaghan 1992 artificial viscosity, Becker & Teschner
+   2007 cohesion and gravity;
 
 then the acoustic CFL step and symplectic Euler. The stiffness k and the EOS are the fluid's
-(``fluid.stiffness``, ``fluid.eos``): WCSPH has no settings of its own.
+(``fluid.stiffness``, ``fluid.eos``); the artificial viscosity's alpha is WCSPH's one setting
+(``wcsph.artificial_viscosity``, kapka.sph.artificial_viscosity).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
+import numpy as np
 from numba import njit, prange
 
 from ..density import density_at
 from ..material import Material
+from ..setting import setting
 from ..time_step import symplectic_euler
 from .base import Solver
+
+
+@dataclass
+class WCSPHSettings:
+    """The dissipation of the weakly compressible solver."""
+
+    artificial_viscosity: float = setting(
+        0.02,
+        "",
+        "alpha of Monaghan 1992 artificial viscosity (0 = none; without it a fluid of "
+        "viscosity 0 gains energy)",
+        low=0.0,
+        high=1.0,
+    )
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -35,6 +54,18 @@ def pressure_from_density(rho, mat):
     else:
         p = mat.stiffness * (ratio**mat.exponent - 1.0)
     return max(p, 0.0)
+
+
+def eos_energy(rho, mat) -> float:
+    """The compression energy sum_i m e(rho_i) (J) of the EOS, e = int_rho0^rho p / rho'^2
+    drho' per unit mass, with s = rho / rho0 >= 1 (zero below, where p is clamped):
+    (k / rho0) (ln s + 1/s - 1) for the linear EOS, (k / rho0) ((s^(gamma-1) - 1) / (gamma - 1)
+    + 1/s - 1) for Tait."""
+    s = np.maximum(np.asarray(rho, np.float64) / mat.rest_density, 1.0)
+    gamma = mat.exponent
+    growth = np.log(s) if gamma == 1.0 else (s ** (gamma - 1.0) - 1.0) / (gamma - 1.0)
+    e = mat.stiffness / mat.rest_density * (growth + 1.0 / s - 1.0)
+    return mat.mass * float(e.sum())
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -60,10 +91,14 @@ class WCSPH(Solver):
 
     name = "wcsph"
     title = "Becker & Teschner 2007"
+    Settings = WCSPHSettings
 
-    def __init__(self, sim, settings=None):
+    def __init__(self, sim, settings: WCSPHSettings | None = None):
+        settings = settings or WCSPHSettings()
         super().__init__(sim, settings)
         self.sound_speed = sound_speed(sim.scene.fluid)
+        alpha_c_h = settings.artificial_viscosity * self.sound_speed * sim.h
+        sim.material = sim.material._replace(artificial_viscosity=alpha_c_h)
 
     def initial_density(self, mat: Material) -> None:
         self._density_and_pressure(mat)
@@ -88,6 +123,10 @@ class WCSPH(Solver):
         sim.phase("integrate", t)
         return dt
 
+    def internal_energy(self) -> float:
+        """The EOS's compression energy of the current densities (J)."""
+        return eos_energy(self.sim.rho, self.sim.material)
+
     def speed_limit(self) -> tuple[float, str]:
         """Ten times the speed of sound: no sound WCSPH flow comes near it."""
         return 10.0 * self.sound_speed, (f"ten times the speed of sound {self.sound_speed:.3g} m/s")
@@ -97,5 +136,11 @@ class WCSPH(Solver):
             return (
                 f"fluid.stiffness = {self.sim.scene.fluid.stiffness:g} Pa is too low for this "
                 "flow; try k >= rho0 (10 v_max)^2"
+            )
+        if trouble == "energy":
+            alpha = self.settings.artificial_viscosity
+            return (
+                f"too little dissipation for this flow: raise wcsph.artificial_viscosity "
+                f"(now {alpha:g}) or fluid.viscosity"
             )
         return "fluid.stiffness is too low or the time step too large"

@@ -585,9 +585,11 @@ def cmd_probes(args) -> int:
 def cmd_scenes(args) -> int:
     from .scene import builtin_scene_text, builtin_scenes
 
-    for name in builtin_scenes():
+    names = builtin_scenes()
+    width = max(map(len, names))
+    for name in names:
         description = tomllib.loads(builtin_scene_text(name)).get("description", "")
-        print(f"{name:<14} {description}")
+        print(f"{name:<{width}} {description}")
     return 0
 
 

@@ -355,6 +355,13 @@ class Simulation:
             )  # fmt: skip
         return total
 
+    def energy_band(self) -> float:
+        """The resolution's uncertainty of the energy (J): the whole fluid one particle
+        diameter D higher, or creeping at D per second."""
+        mass = self.material.mass * self.particle_count
+        d = self.diameter
+        return mass * (self.scene.gravity_size * d + 0.5 * d * d)
+
     def check_energy(self) -> None:
         """Stop when the fluid's energy exceeds its initial value by more than
         ``simulation.max_energy_gain`` of it plus the resolution's band (the whole fluid one
@@ -365,10 +372,7 @@ class Simulation:
         if start is None:
             self.initial_energy = now
             return
-        mass = self.material.mass * self.particle_count
-        d = self.diameter
-        band = mass * (self.scene.gravity_size * d + 0.5 * d * d)  # J, with D/(1 s) as speed
-        allowed = self.scene.simulation.max_energy_gain * abs(start) + band
+        allowed = self.scene.simulation.max_energy_gain * abs(start) + self.energy_band()
         if allowed > 0.0 and now - start > allowed:
             self._blowup(
                 f"the fluid's energy rose from {start:.4g} J to {now:.4g} J, more than the "

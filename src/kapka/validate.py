@@ -18,6 +18,7 @@ import numpy as np
 
 from .runner import simulate
 from .scene import load_scene
+from .simulation import Simulation, SimulationBlowup
 from .sph.solvers import SOLVERS
 
 MM_SHIFT = 0.175  # release delay of Martin & Moyce's gate in T, as Lethe's validation uses
@@ -263,6 +264,88 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     )
 
 
+# ----------------------------------------------------------------------------- energy
+
+
+def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
+    """Water without viscosity in a closed tank can only lose energy: Martin & Moyce's dam
+    break with no viscosity in the fluid or at the walls, every solver at two resolutions, and
+    (full report) Kleefsman's 3D dam break against a box. Pass: the run completes (the energy
+    budget never stops it), no particle is lost and the energy (kinetic, gravitational,
+    compression, kapka.simulation) never rises above its start by more than the resolution's
+    band (the whole fluid one particle diameter higher)."""
+    plt = _plt()
+    a = 0.05715
+    inviscid = {"fluid.viscosity": 0.0, "walls.viscosity": 0.0, "simulation.duration": 1.0}
+    runs = [
+        (
+            f"{solver.upper()} 2D a/{n}",
+            "dam_break_2d",
+            solver,
+            {"fluid.particle_radius": a / (2 * n)},
+        )
+        for solver in SOLVERS
+        for n in ((25, 50) if quick else (50, 100))
+    ]
+    if not quick:
+        runs += [
+            (f"{solver.upper()} 3D box", "dam_break_obstacle", solver, {"simulation.duration": 2.0})
+            for solver in SOLVERS
+        ]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    rows, passed = [], True
+    for label, name, solver, overrides in runs:
+        scene = load_scene(name, {**inviscid, **overrides, "simulation.solver": solver})
+        times, energies = [], []
+
+        def on_frame(frame, sim, times=times, energies=energies):
+            times.append(frame.time)
+            energies.append(sim.energy())
+
+        t0 = time.perf_counter()
+        sim = Simulation(scene)
+        try:
+            simulate(scene, on_frame=on_frame, simulation=sim)
+            verdict = "pass"
+        except SimulationBlowup as exc:
+            verdict = f"FAIL: {str(exc).split(': ', 1)[1]}"
+        stats = sim.stats
+        e = np.array(energies) / energies[0]
+        if verdict == "pass" and (
+            stats.particles_lost or e.max() > 1.0 + sim.energy_band() / energies[0]
+        ):
+            verdict = "FAIL"
+        passed &= verdict == "pass"
+        rows.append(
+            f"| {label} | {stats.particles:,} | {e.max():.3f} | {e[-1]:.3f} (t = {times[-1]:.2f} s)"
+            f" | {stats.particles_lost} | {stats.wall_crossings:,} | {verdict} |"
+        )
+        log(
+            f"  energy {label}: largest {e.max():.3f}, last {e[-1]:.3f} of the start, "
+            f"{stats.particles_lost} lost, {verdict} ({time.perf_counter() - t0:.0f} s)"
+        )
+        ax.plot(times, e, label=label)
+    ax.set(xlabel="t (s)", ylabel="E / E(0)", title="energy without viscosity")
+    ax.legend(fontsize=8)
+    _save(fig, out / "energy.png")
+    return CaseResult(
+        "Energy without viscosity",
+        passed,
+        f"{'PASS' if passed else 'FAIL'}: no gain of energy, no particle lost, run completes",
+        "energy.png",
+        [
+            "| run | particles | largest E / E(0) | last E / E(0) | lost | wall crossings |"
+            " verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+            *rows,
+        ],
+        "E counts kinetic, gravitational (from the floor) and WCSPH's compression energy. "
+        "Without viscosity WCSPH's dissipation is its artificial viscosity "
+        "(wcsph.artificial_viscosity = 0.02); without it the a/25 case doubled its energy in "
+        "0.6 s. Wall crossings: times a particle ended a step inside a wall and was put back.",
+    )
+
+
 # ----------------------------------------------------------------------------- droplet
 
 
@@ -413,7 +496,7 @@ def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     )
 
 
-CASES = (hydrostatic, dam_break, droplet, solver_cost)
+CASES = (hydrostatic, dam_break, inviscid_energy, droplet, solver_cost)
 
 
 def run_validation(out: Path, quick: bool, log: Callable[[str], None] = print) -> list[CaseResult]:

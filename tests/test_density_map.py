@@ -80,6 +80,27 @@ def test_the_flat_wall_fit_matches_the_lattice_density_and_its_slope():
         assert 1.5 < fit.gamma < 1.7 and 0.85 < fit.xi < 1.0
 
 
+@pytest.mark.parametrize("dimension", [2, 3])
+def test_a_lattice_at_rest_in_a_box_sits_at_rho0_at_its_edges_and_corners(dimension):
+    """The container's edges and corners carry fitted weights (CornerFit): without them the
+    lattice particle next to two walls started 0.73% dense (3D; 0.9% in a 2D corner) and the
+    one next to three 2.1%. Now every particle is within 0.05% of rho0."""
+    overrides = {"fluid.particle_radius": 0.01, "dimension": dimension}
+    if dimension == 3:
+        overrides |= {
+            "container.min": [0, 0, 0],
+            "container.max": [0.2, 0.5, 0.2],
+            "blocks": [{"min": [0, 0, 0], "max": [0.2, 0.4, 0.2]}],
+        }
+    sim = kapka.Simulation(kapka.load_scene("hydrostatic", overrides))
+    sim.compute_initial_density()
+    below_surface = sim.x[:, 1] < 0.4 - sim.h  # the free surface's rows lack neighbours
+    excess = sim.rho[below_surface] / sim.material.rest_density - 1.0
+    corner = np.argmin((sim.x[:, :dimension] ** 2).sum(axis=1))
+    assert abs(sim.rho[corner] / sim.material.rest_density - 1.0) < 1e-4
+    assert np.abs(excess).max() < 5e-4
+
+
 def test_particles_that_enter_a_solid_are_put_back_on_its_surface():
     scene = kapka.load_scene(
         "dam_break",

@@ -65,6 +65,17 @@ def _tolerance(scene) -> float | None:
     return SOLVERS[name].tolerance(scene.solver_settings(name))
 
 
+def _run(scene, on_frame) -> tuple:
+    """Simulate ``scene``; returns its statistics, the simulation and "" or, for a run that
+    became unstable, the reason (the case then fails with it instead of stopping)."""
+    sim = Simulation(scene)
+    try:
+        simulate(scene, on_frame=on_frame, simulation=sim)
+    except SimulationBlowup as exc:
+        return sim.stats, sim, str(exc).split(": ", 1)[1]
+    return sim.stats, sim, ""
+
+
 # ----------------------------------------------------------------------------- hydrostatic
 
 
@@ -120,20 +131,26 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                 errors.append(frame.density_error)
 
         t0 = time.perf_counter()
-        stats = simulate(scene, on_frame=on_frame)
+        stats, _, failure = _run(scene, on_frame)
         keep = counts > 0
         centres = np.zeros(len(bins))
         centres[keep] = heights[keep] / counts[keep]  # mean height of the binned particles
         keep &= centres < surface - 2 * s
         profile = sums[keep] / counts[keep]
         exact = rho0 * g * (surface - centres[keep])
-        worst = float(np.max(np.abs(profile - exact)) / (rho0 * g * surface))
-        density_error = float(np.mean(errors))
+        worst = (
+            float(np.max(np.abs(profile - exact)) / (rho0 * g)) / surface
+            if keep.any()
+            else math.nan
+        )
+        density_error = float(np.mean(errors)) if errors else math.nan
         ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005
+        ok &= not failure
         passed &= ok
+        verdict = "pass" if ok else f"FAIL{': ' + failure if failure else ''}"
         rows.append(
             f"| {dim}D | {solver} | {stats.particles:,} | {100 * worst:.2f}% | "
-            f"{100 * density_error:.4f}% | {'pass' if ok else 'FAIL'} |"
+            f"{100 * density_error:.4f}% | {verdict} |"
         )
         log(
             f"  hydrostatic {dim}D {solver}: profile error {100 * worst:.2f}% of rho0 g H, "
@@ -206,7 +223,7 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
                 heights.append(frame.probes[0] / (2 * a))
 
             t0 = time.perf_counter()
-            stats = simulate(scene, on_frame=on_frame)
+            stats, _, failure = _run(scene, on_frame)
             t = np.array(times)
             big_t, tau = t * math.sqrt(2 * g / a), t * math.sqrt(g / a)
             t_ref, z_ref = front_ref[window].T
@@ -217,13 +234,13 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
                 np.abs(np.interp(height_ref[h_mask, 0], tau, heights) - height_ref[h_mask, 1])
                 / height_ref[h_mask, 1]
             )
-            ok = shifted.max() < 0.10
+            ok = shifted.max() < 0.10 and not failure
             passed &= ok
             label = f"{solver.upper()} a/{n}"
+            verdict = "pass" if ok else f"FAIL{': ' + failure if failure else ''}"
             rows.append(
                 f"| {solver} | a/{n} ({stats.particles:,}) | {100 * shifted.max():.1f}% |"
-                f" {100 * raw.max():.1f}% | {100 * h_err.max():.1f}% | "
-                f"{'pass' if ok else 'FAIL'} |"
+                f" {100 * raw.max():.1f}% | {100 * h_err.max(initial=0.0):.1f}% | {verdict} |"
             )
             log(
                 f"  dam break {label}: front error {100 * shifted.max():.1f}% "
@@ -303,13 +320,8 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
             energies.append(sim.energy())
 
         t0 = time.perf_counter()
-        sim = Simulation(scene)
-        try:
-            simulate(scene, on_frame=on_frame, simulation=sim)
-            verdict = "pass"
-        except SimulationBlowup as exc:
-            verdict = f"FAIL: {str(exc).split(': ', 1)[1]}"
-        stats = sim.stats
+        stats, sim, failure = _run(scene, on_frame)
+        verdict = f"FAIL: {failure}" if failure else "pass"
         e = np.array(energies) / energies[0]
         if verdict == "pass" and (
             stats.particles_lost or e.max() > 1.0 + sim.energy_band() / energies[0]
@@ -397,7 +409,7 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
             ratios.append(caliper_ratio(frame.position, trim=0.01))
 
         t0 = time.perf_counter()
-        stats = simulate(scene, on_frame=on_frame)
+        stats, _, failure = _run(scene, on_frame)
         t, c = np.array(times), np.array(ratios)
         inner = np.arange(1, len(c) - 1)
         minima = inner[(c[inner] < c[inner - 1]) & (c[inner] <= c[inner + 1]) & (c[inner] < 1.1)]
@@ -410,12 +422,12 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
             if math.isfinite(period)
             else math.nan
         )
-        ok = bool(c.min() < 1.1)
+        ok = bool(c.min() < 1.1) and not failure
         passed &= ok
         rows.append(
             f"| {n}^3 ({stats.particles:,}) | {radius * 4:.4f} m | {c[0]:.2f}, "
             f"{c.min():.3f}, {c[-1]:.3f} | {period:.3f} s | {sigma:.3g} N/m | "
-            f"{'pass' if ok else 'FAIL'} |"
+            f"{'pass' if ok else 'FAIL'}{': ' + failure if failure else ''} |"
         )
         log(
             f"  droplet {n}^3: period {period:.3f} s, sigma_eff {sigma:.3g} N/m "
@@ -474,12 +486,13 @@ def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                 iterations.append(frame.values.get("iterations", 0.0))
 
         t0 = time.perf_counter()
-        stats = simulate(scene, on_frame=on_frame)
+        stats, _, failure = _run(scene, on_frame)
         wall = time.perf_counter() - t0
         rows.append(
             f"| {solver} | {stats.particles:,} | {stats.steps:,} | "
-            f"{wall / duration:.1f} s | {100 * float(np.mean(errors)):.4f}% | "
-            f"{float(np.mean(iterations)):.1f} |"
+            f"{wall / duration:.1f} s | {100 * float(np.mean(errors or [math.nan])):.4f}% | "
+            f"{float(np.mean(iterations or [math.nan])):.1f} |"
+            + (f" unstable: {failure} |" if failure else "")
         )
         log(f"  cost {solver}: {wall / duration:.1f} s per simulated second, {stats.steps} steps")
     return CaseResult(

@@ -34,12 +34,14 @@ hydrostatic wall pressure exact on the lattice; all come from the kernel and the
 
 from __future__ import annotations
 
+import itertools
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 from ..grid import GridGeometry
+from ..kernels import kernel_constant, kernel_w
 from ..material import Material
 from .kernel_integrals import NODES, box_tables, half_space_tables
 from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum
@@ -79,14 +81,16 @@ class Koschier2017:
                 a, b = np.maximum(lo, lo2), np.minimum(hi, hi2)
                 if np.all(b > a):
                     boxes.append((a, b, -1.0))
-        self.box_lower = np.array([b[0] for b in boxes])
-        self.box_upper = np.array([b[1] for b in boxes])
-        self.box_sign = np.array([b[2] for b in boxes])
-        self.faces = _faces(lower, upper, solids, d, self.h)
         F, G = box_tables(d)
         shape = F.shape + (1,) * (3 - d)  # 2D tables as (n, n, 1)
         self.F = np.ascontiguousarray(F.reshape(shape), np.float32)
         self.G = np.ascontiguousarray(G.reshape(shape), np.float32)
+        corners = CornerFit(d, diameter, self.h, volume, self.fit, self.F, self.G)
+        boxes += corners.boxes(lower, upper)
+        self.box_lower = np.array([b[0] for b in boxes])
+        self.box_upper = np.array([b[1] for b in boxes])
+        self.box_sign = np.array([b[2] for b in boxes])
+        self.faces = _faces(lower, upper, solids, d, self.h)
         self.half = half_space_tables(d)
         self.x = np.zeros((0, 3), np.float32)  # no boundary particles
         self.count = np.zeros(0, np.int32)
@@ -183,6 +187,84 @@ def flat_wall_fit(dimension: int, diameter: float, h: float, volume: float) -> W
     moment = volume * lattice_rows_moment(dimension, diameter, h, rows, rows[0], 2)
     xi = (-1.0 - moment) / (gamma * table(1, first))
     return WallFit(first - rows[0], gamma, xi)
+
+
+class CornerFit:
+    """Weights of the container's edges and corners in Psi, so that the particle of a fluid
+    lattice at rest next to two walls (an edge; a corner in 2D) or three (a 3D corner) sits at
+    rho0 as one next to one wall does (:func:`flat_wall_fit`).
+
+    Psi of the container counts the solid behind two walls once, as the kernel's integral; the
+    lattice's missing points there are a sum, and the flat walls' fit does not make the two
+    agree: the edge particle started 0.73% dense, the 3D corner one 2.1% (h = 2 D). Adding the
+    edge's quadrant {x_a < lo_a, x_b < lo_b} as a box of weight w_edge (and the corner's octant
+    with w_corner, fitted after the edges) makes both exact; the second rows are within 0.02%.
+    """
+
+    def __init__(self, dimension, diameter, h, volume, fit: WallFit, F, G):
+        self.dimension, self.d, self.h = dimension, diameter, h
+        self.volume, self.fit, self.F, self.G = volume, fit, F, G
+        near = np.full(3, 0.5 * diameter)  # the lattice point next to the walls at 0
+        offset = np.full(3, -fit.offset)
+        edge = [(np.full(3, -np.inf), np.array([offset[0], offset[1], np.inf]))]
+        self.edge_weight = self._weight([], edge, 2, near)
+        self.corner_weight = 0.0
+        if dimension == 3:
+            edges = [
+                (np.full(3, -np.inf), np.where(np.arange(3) == skip, np.inf, offset))
+                for skip in range(3)
+            ]
+            fitted = [(lo, hi, self.edge_weight) for lo, hi in edges]
+            octant = [(np.full(3, -np.inf), offset)]
+            self.corner_weight = self._weight(fitted, octant, 3, near)
+
+    def boxes(self, lower, upper) -> list[tuple]:
+        """The weighted boxes of every edge and corner of the container [lower, upper] (the
+        kernel's walls), behind its faces."""
+        out = []
+        d = self.dimension
+        for axes, weight in ((2, self.edge_weight), (3, self.corner_weight)):
+            if axes > d:
+                continue
+            for chosen in itertools.combinations(range(d), axes):
+                for sides in itertools.product((0, 1), repeat=axes):
+                    lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
+                    for a, side in zip(chosen, sides, strict=True):
+                        if side == 0:
+                            hi[a] = lower[a]
+                        else:
+                            lo[a] = upper[a]
+                    out.append((lo, hi, weight))
+        return out
+
+    def _weight(self, fitted, added, axes, point) -> float:
+        """The weight of the box ``added`` that makes the lattice point ``point`` next to
+        ``axes`` walls at 0 sit at rho0, with the boxes ``fitted`` (lo, hi, weight) in."""
+        d, h = self.dimension, self.h
+        inv_h = 1.0 / h
+        reach = int(np.ceil(h / self.d)) + 1
+        walls = np.arange(d) < axes
+        coords = [np.arange(0, reach + 1) + 0.5 if wall else np.arange(-reach, reach + 1)
+                  for wall in walls]  # fmt: skip
+        grid = np.stack(np.meshgrid(*coords, indexing="ij"), -1).reshape(-1, d) * self.d
+        x = np.zeros(3)
+        x[:d] = np.where(walls, point[:d], 0.0)
+        r = np.linalg.norm(grid - x[:d], axis=1)
+        sigma = kernel_constant(d, h)
+        fluid = self.volume * sum(kernel_w(float(ri), inv_h, sigma) for ri in r)
+        inside = np.full(3, -np.inf)
+        inside[:d] = np.where(walls, -self.fit.offset, -np.inf)
+        psi = 1.0 - self._integral(x, inside, np.full(3, np.inf))
+        psi += sum(w * self._integral(x, lo, hi) for lo, hi, w in fitted)
+        excess = fluid + self.fit.gamma * psi - 1.0
+        part = sum(self._integral(x, lo, hi) for lo, hi in added)
+        return -excess / (self.fit.gamma * part)
+
+    def _integral(self, x, lo, hi) -> float:
+        return box_integral(
+            x[0], x[1], x[2], np.asarray(lo, float), np.asarray(hi, float), 1.0 / self.h,
+            self.F, self.G, self.dimension, False,
+        )[0]  # fmt: skip
 
 
 def _xyz(values, fill: float) -> np.ndarray:

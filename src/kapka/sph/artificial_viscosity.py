@@ -1,6 +1,6 @@
 """Artificial viscosity of Monaghan (1992, "Smoothed particle hydrodynamics", Annu. Rev.
-Astron. Astrophys. 30, Eq. 4.1-4.2, with beta = 0), the dissipation WCSPH needs at the
-viscosity of water:
+Astron. Astrophys. 30; its Pi_ij with beta = 0), the dissipation WCSPH needs at the viscosity
+of water:
 
     a_i += -sum_j m_j Pi_ij grad W_ij,   Pi_ij = -alpha c h mu_ij / rho_ij  for v_ij . x_ij < 0,
     mu_ij = v_ij . x_ij / (|x_ij|^2 + 0.01 h^2),  rho_ij = (rho_i + rho_j) / 2,
@@ -8,10 +8,10 @@ viscosity of water:
 zero for separating pairs; c is the EOS's speed of sound and h kapka's support radius (so
 alpha here is about half Monaghan's, whose h is the smoothing length). It damps the acoustic
 noise of a weakly compressible fluid, which the walls' mirrored pressure otherwise pumps into
-the flow: SPlisHSPlasH's-style dam break of Martin & Moyce at a/25 without viscosity gained
-100% of its initial energy in 0.6 s, and lost 32% with alpha = 0.02 (DualSPHysics' default is
-0.01 of its h, about 0.02 here). Its shear viscosity is about alpha c h / (2 (d + 2)), which
-vanishes with h.
+the flow: the dam break of Martin & Moyce at a/25 without viscosity gained 100% of its initial
+energy in 0.6 s, and lost 32% with alpha = 0.02 (DualSPHysics' default, 0.01 of its smoothing
+length, is about 0.01 here; 0.01 left a 3% rise). Its shear viscosity is about
+alpha c h / (2 (d + 2)), which vanishes with h.
 """
 
 from numba import njit

@@ -16,7 +16,7 @@ import numpy as np
 from .scene import Scene
 from .sph import probes
 from .sph.boundary import BOUNDARIES
-from .sph.boundary.sampling import count_in_solids, inside_box
+from .sph.boundary.sampling import count_in_solids, inside_box, obstacle_corners
 from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
 from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
 from .sph.kernels import kernel_constant, kernel_w
@@ -105,15 +105,6 @@ def mechanical_energy(x, v, mass: float, gravity, floor) -> float:
     return kinetic - mass * float(height.sum())
 
 
-def _obstacle_corners(obstacles) -> np.ndarray:
-    """The obstacles' corners as an array (k, 2, 3), z = 0 in 2D."""
-    corners = np.zeros((len(obstacles), 2, 3))
-    for k, o in enumerate(obstacles):
-        corners[k, 0, : len(o.min)] = o.min
-        corners[k, 1, : len(o.max)] = o.max
-    return corners
-
-
 def lowest_corner(lower, upper, gravity) -> np.ndarray:
     """The corner of the box [lower, upper] (3 components) lowest along ``gravity``."""
     return np.where(np.asarray(gravity) > 0.0, upper, lower).astype(np.float64)
@@ -175,6 +166,10 @@ class Simulation:
         self._init_fluid()
         self.initial_count = self.particle_count
         c = scene.container
+        box_min, box_max = (np.array([*v, 0.0, 0.0][:3], float) for v in (c.min, c.max))
+        self.floor = lowest_corner(box_min, box_max, self.gravity_vector)
+        self._solids = (box_min, box_max, obstacle_corners(scene.obstacles), d)
+        self.initial_energy: float | None = None  # set with the first densities
         reach = scene.walls.layers * diameter + self.h
         lower = np.asarray(c.min, float) - reach
         upper = np.asarray(c.max, float) + reach
@@ -195,11 +190,6 @@ class Simulation:
             particles=self.particle_count, boundary_particles=self.boundary.x.shape[0]
         )
         self.last_dt = 0.0
-        c = scene.container
-        lower, upper = (np.array([*v, 0.0, 0.0][:3], float) for v in (c.min, c.max))
-        self.floor = lowest_corner(lower, upper, self.gravity_vector)
-        self._solids = (lower, upper, _obstacle_corners(scene.obstacles), d)
-        self.initial_energy: float | None = None  # set with the first densities
 
     # ------------------------------------------------------------------ set-up
 

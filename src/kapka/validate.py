@@ -76,6 +76,13 @@ def _run(scene, on_frame) -> tuple:
     return sim.stats, sim, ""
 
 
+def _verdict(ok: bool, failure: str) -> str:
+    """A table row's verdict: pass, FAIL, or FAIL with the reason the run became unstable."""
+    if ok:
+        return "pass"
+    return f"FAIL: {failure}" if failure else "FAIL"
+
+
 # ----------------------------------------------------------------------------- hydrostatic
 
 
@@ -147,7 +154,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005
         ok &= not failure
         passed &= ok
-        verdict = "pass" if ok else f"FAIL{': ' + failure if failure else ''}"
+        verdict = _verdict(ok, failure)
         rows.append(
             f"| {dim}D | {solver} | {stats.particles:,} | {100 * worst:.2f}% | "
             f"{100 * density_error:.4f}% | {verdict} |"
@@ -237,7 +244,7 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
             ok = shifted.max() < 0.10 and not failure
             passed &= ok
             label = f"{solver.upper()} a/{n}"
-            verdict = "pass" if ok else f"FAIL{': ' + failure if failure else ''}"
+            verdict = _verdict(ok, failure)
             rows.append(
                 f"| {solver} | a/{n} ({stats.particles:,}) | {100 * shifted.max():.1f}% |"
                 f" {100 * raw.max():.1f}% | {100 * h_err.max(initial=0.0):.1f}% | {verdict} |"
@@ -321,13 +328,11 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
 
         t0 = time.perf_counter()
         stats, sim, failure = _run(scene, on_frame)
-        verdict = f"FAIL: {failure}" if failure else "pass"
         e = np.array(energies) / energies[0]
-        if verdict == "pass" and (
-            stats.particles_lost or e.max() > 1.0 + sim.energy_band() / energies[0]
-        ):
-            verdict = "FAIL"
-        passed &= verdict == "pass"
+        gained = e.max() > 1.0 + sim.energy_band() / energies[0]
+        ok = not (failure or stats.particles_lost or gained)
+        verdict = _verdict(ok, failure)
+        passed &= ok
         rows.append(
             f"| {label} | {stats.particles:,} | {e.max():.3f} | {e[-1]:.3f} (t = {times[-1]:.2f} s)"
             f" | {stats.particles_lost} | {stats.wall_crossings:,} | {verdict} |"
@@ -427,7 +432,7 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
         rows.append(
             f"| {n}^3 ({stats.particles:,}) | {radius * 4:.4f} m | {c[0]:.2f}, "
             f"{c.min():.3f}, {c[-1]:.3f} | {period:.3f} s | {sigma:.3g} N/m | "
-            f"{'pass' if ok else 'FAIL'}{': ' + failure if failure else ''} |"
+            f"{_verdict(ok, failure)} |"
         )
         log(
             f"  droplet {n}^3: period {period:.3f} s, sigma_eff {sigma:.3g} N/m "

@@ -44,7 +44,7 @@ from ..grid import GridGeometry
 from ..kernels import kernel_constant, kernel_w
 from ..material import Material
 from .kernel_integrals import NODES, box_tables, half_space_tables
-from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum
+from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum, obstacle_corners
 
 
 class Koschier2017:
@@ -62,9 +62,7 @@ class Koschier2017:
         offset = self.fit.offset
         c = scene.container
         self.container = (_xyz(c.min, -np.inf), _xyz(c.max, np.inf))
-        self.obstacles = np.array(
-            [[_xyz(o.min, -np.inf), _xyz(o.max, np.inf)] for o in scene.obstacles]
-        ).reshape(-1, 2, 3)
+        self.obstacles = obstacle_corners(scene.obstacles)
         # the solids as the kernel sees them: every surface ``offset`` behind the real one,
         # except where an obstacle stands on the container's walls
         lower, upper = self.container[0] - offset, self.container[1] + offset

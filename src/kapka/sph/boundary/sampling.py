@@ -107,6 +107,16 @@ def inside_box(x: np.ndarray, lower, upper, margin: float = 0.0) -> np.ndarray:
     return mask
 
 
+def obstacle_corners(obstacles) -> np.ndarray:
+    """The scene's obstacles as their corners (k, 2, 3); a 2D box spans every z."""
+    corners = np.empty((len(obstacles), 2, 3))
+    corners[:, 0], corners[:, 1] = -np.inf, np.inf
+    for k, o in enumerate(obstacles):
+        corners[k, 0, : len(o.min)] = o.min
+        corners[k, 1, : len(o.max)] = o.max
+    return corners
+
+
 @njit(cache=True, parallel=True)
 def count_in_solids(x, lower, upper, obstacles, dimension):
     """How many points (n, 3) lie outside the box [lower, upper] or inside one of

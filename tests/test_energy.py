@@ -51,8 +51,7 @@ def test_cohesion_force_is_minus_the_gradient_of_its_potential():
     x = sim.x.astype(np.float64)
 
     def energy(points):
-        args = (mat.surface_tension, mat.mass, 1.0 / sim.h, mat.sigma)
-        return becker_cohesion_energy(points, sim.nbr, sim.count, *args)
+        return becker_cohesion_energy(points, sim.nbr, sim.count, mat)
 
     no_wall = np.zeros((sim.particle_count, 3))
     a = np.zeros_like(sim.a)

@@ -21,9 +21,11 @@ from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
 from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
 from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
+from .sph.periodic import inverse, periods, wrap_positions
 from .sph.solvers import SOLVERS
 from .sph.surface_tension import becker_cohesion_energy
 from .sph.time_step import max_norms, stable_time_step
+from .sph.viscosity import lattice_normalization
 
 PHASES = ("neighbours", "density", "forces", "pressure solve", "integrate")
 
@@ -147,12 +149,15 @@ class Simulation:
         volume = particle_volume(d, diameter, self.h)
         self.lattice_neighbours = lattice_neighbours(d, diameter, self.h)
         self.gravity_vector = scene.gravity_vector
+        c = scene.container
+        self.period = periods(c, c.periodic, d)
+        period, inverse_period = self.period, inverse(self.period)
         self.material = Material(
             mass=f.rest_density * volume,
             rest_density=f.rest_density,
             stiffness=f.stiffness,
             exponent=f.tait_exponent if f.eos == "tait" else 1.0,
-            viscosity=f.viscosity,
+            viscosity=f.viscosity * lattice_normalization(d, diameter, self.h),
             artificial_viscosity=0.0,  # set by a solver that uses it
             wall_viscosity=scene.walls.viscosity,
             surface_tension=f.surface_tension,
@@ -162,19 +167,35 @@ class Simulation:
             h=self.h,
             sigma=kernel_constant(d, self.h),
             dimension=d,
+            periodic=bool(period.any()),
+            period_x=period[0],
+            period_y=period[1],
+            period_z=period[2],
+            inverse_period_x=inverse_period[0],
+            inverse_period_y=inverse_period[1],
+            inverse_period_z=inverse_period[2],
         )
         self._init_fluid()
         self.initial_count = self.particle_count
-        c = scene.container
         box_min, box_max = (np.array([*v, 0.0, 0.0][:3], float) for v in (c.min, c.max))
-        self.floor = lowest_corner(box_min, box_max, self.gravity_vector)
-        self._solids = (box_min, box_max, obstacle_corners(scene.obstacles), d)
+        self.box_min = box_min
+        periodic = self.period > 0
+        # gravity along a periodic axis drives the flow: its work is counted, not a height
+        self.head_gravity = np.where(periodic, 0.0, self.gravity_vector)
+        self.body_work = 0.0  # J done by gravity along the periodic axes so far
+        self.floor = lowest_corner(box_min, box_max, self.head_gravity)
+        self._solids = (
+            np.where(periodic, -np.inf, box_min),
+            np.where(periodic, np.inf, box_max),
+            obstacle_corners(scene.obstacles),
+            d,
+        )
         self.initial_energy: float | None = None  # set with the first densities
-        reach = scene.walls.layers * diameter + self.h
+        reach = np.where(periodic[:d], 0.0, scene.walls.layers * diameter + self.h)
         lower = np.asarray(c.min, float) - reach
         upper = np.asarray(c.max, float) + reach
         self.geometry = GridGeometry.covering(lower, upper, self.h / CELLS_PER_SUPPORT, d)
-        self.fluid_search = NeighbourSearch(self.geometry, self.h)
+        self.fluid_search = NeighbourSearch(self.geometry, self.h, period=self.period)
         self.boundary = BOUNDARIES[scene.walls.method](
             scene, self.geometry, self.material, diameter
         )
@@ -265,6 +286,10 @@ class Simulation:
         self.phase("neighbours", t0)
         mat = self.material.with_gravity(self.gravity_at(self.time))
         dt = self.solver.step(mat, max_dt)
+        if self.material.periodic:  # back through the opposite face; gravity's work along it
+            wrap_positions(self.x, self.box_min, self.period)
+            drive = np.where(self.period > 0, (mat.gravity_x, mat.gravity_y, mat.gravity_z), 0)
+            self.body_work += dt * mat.mass * float(self.v.sum(axis=0, dtype=np.float64) @ drive)
         self.time += dt
         self.steps += 1
         self.last_dt = dt
@@ -334,15 +359,13 @@ class Simulation:
     def energy(self) -> float:
         """The fluid's energy (J): kinetic, gravitational under the full gravity (from the
         container's floor), the solver's compression energy and the cohesion's potential
-        (kapka.sph.surface_tension)."""
+        (kapka.sph.surface_tension), less the work gravity did along periodic axes."""
         mat = self.material
-        total = mechanical_energy(self.x, self.v, mat.mass, self.gravity_vector, self.floor)
+        total = mechanical_energy(self.x, self.v, mat.mass, self.head_gravity, self.floor)
+        total -= self.body_work
         total += self.solver.internal_energy()
         if mat.surface_tension != 0.0 and self.count.shape[0] == self.particle_count:
-            total += becker_cohesion_energy(
-                self.x, self.nbr, self.count, mat.surface_tension, mat.mass, 1.0 / self.h,
-                mat.sigma,
-            )  # fmt: skip
+            total += becker_cohesion_energy(self.x, self.nbr, self.count, mat)
         return total
 
     def energy_band(self) -> float:
@@ -439,8 +462,6 @@ class Simulation:
         inside, order, start = self.fluid_search.sort(self.x)
         x = np.ascontiguousarray(self.x[inside][order])
         p = np.ascontiguousarray(self.p[inside][order])
-        volume = self.material.mass / self.material.rest_density
-        args = (volume, 1.0 / self.h, self.material.sigma)
         c = self.scene.container
         values = np.empty(len(self.scene.probes))
         for k, probe in enumerate(self.scene.probes):
@@ -452,7 +473,7 @@ class Simulation:
             nbr, count = self.fluid_search.neighbours(points, x, start)
             weight = np.empty(len(points))
             weighted = np.empty(len(points))
-            probes.kernel_sums(points, x, p, nbr, count, *args, weight, weighted)
+            probes.kernel_sums(points, x, p, nbr, count, self.material, weight, weighted)
             if probe.kind == "pressure":
                 values[k] = weighted[0] / weight[0] if weight[0] > 0 else 0.0
             else:

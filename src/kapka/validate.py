@@ -363,6 +363,102 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
     )
 
 
+# ----------------------------------------------------------------------------- Poiseuille
+
+
+def poiseuille_velocity(y, t: float, width: float, nu: float, force: float, terms: int = 100):
+    """Plane Poiseuille flow started from rest (Morris, Fox & Zhu 1997, Eq. 21): plates at
+    y = 0 and y = width, body force ``force`` along x,
+    u(y, t) = F y (L - y) / (2 nu) - sum_n 4 F L^2 / (nu pi^3 (2n+1)^3) sin((2n+1) pi y / L)
+    exp(-(2n+1)^2 pi^2 nu t / L^2)."""
+    y = np.asarray(y, float)
+    u = force / (2 * nu) * y * (width - y)
+    for n in range(terms):
+        m = 2 * n + 1
+        u -= (
+            4 * force * width**2 / (nu * math.pi**3 * m**3)
+            * np.sin(m * math.pi * y / width)
+            * math.exp(-(m**2) * math.pi**2 * nu * t / width**2)
+        )  # fmt: skip
+    return u
+
+
+def poiseuille(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
+    """Plane Poiseuille flow (kapka's poiseuille_2d scene: Morris et al. 1997's channel,
+    periodic along x), every solver at two or three resolutions, against the analytic
+    u(y, t). Pass: the steady profile (t = 1 s, ten decay times) within 2% of u_max."""
+    plt = _plt()
+    counts = (10, 20) if quick else (10, 20, 40)
+    channel = load_scene("poiseuille_2d")
+    width = channel.container.max[1] - channel.container.min[1]
+    nu, force = channel.fluid.viscosity, channel.gravity_vector[0]
+    u_max = force * width**2 / (8 * nu)
+    fig, (ax_profile, ax_error) = plt.subplots(1, 2, figsize=(12, 4.5))
+    rows, passed = [], True
+    for solver in SOLVERS:
+        for n in counts:
+            scene = load_scene(
+                "poiseuille_2d",
+                {"simulation.solver": solver, "fluid.particle_radius": width / (2 * n)},
+            )
+            times, errors = [], []
+            last = {}
+
+            def on_frame(frame, sim, times=times, errors=errors, last=last):
+                y, u = frame.position[:, 1], frame.velocity[:, 0]
+                exact = poiseuille_velocity(y, frame.time, width, nu, force)
+                times.append(frame.time)
+                errors.append(float(np.abs(u - exact).max()) / u_max)
+                last.update(y=y, u=u, t=frame.time)
+
+            t0 = time.perf_counter()
+            stats, _, failure = _run(scene, on_frame)
+            steady, worst = errors[-1], max(errors[1:], default=math.nan)
+            ok = steady < 0.02 and not failure and not stats.particles_lost
+            passed &= ok
+            rows.append(
+                f"| {solver} | {n} ({stats.particles:,}) | {stats.steps:,} | "
+                f"{100 * steady:.2f}% | {100 * worst:.2f}% | {_verdict(ok, failure)} |"
+            )
+            log(
+                f"  Poiseuille {solver} {n} layers: steady error {100 * steady:.2f}%, "
+                f"largest {100 * worst:.2f}% of u_max ({time.perf_counter() - t0:.0f} s)"
+            )
+            ax_error.plot(times, 100 * np.array(errors), label=f"{solver.upper()} {n} layers")
+            if n == counts[-1]:
+                ax_profile.plot(last["u"] / u_max, last["y"] / width, ".", ms=3,
+                                label=f"{solver.upper()} {n} layers")  # fmt: skip
+    y = np.linspace(0.0, width, 101)
+    for t in (0.05, 0.1, 0.2, 1.0):
+        exact = poiseuille_velocity(y, t, width, nu, force) / u_max
+        ax_profile.plot(exact, y / width, "k-", lw=0.8)
+    ax_profile.set(xlabel="u / u_max", ylabel="y / L", title="profile at t = 1 s (lines: exact)")
+    ax_error.set(xlabel="t (s)", ylabel="largest error (% of u_max)", title="error over time")
+    ax_profile.legend(fontsize=8)
+    ax_error.legend(fontsize=7)
+    _save(fig, out / "poiseuille.png")
+    return CaseResult(
+        "Poiseuille flow (Morris et al. 1997)",
+        passed,
+        f"{'PASS' if passed else 'FAIL'}: steady profile within 2% of u_max for every solver "
+        "and resolution",
+        "poiseuille.png",
+        [
+            "| solver | layers across (particles) | steps | steady error (t = 1 s) | largest "
+            "error over the run | verdict |",
+            "| --- | --- | --- | --- | --- | --- |",
+            *rows,
+        ],
+        "Water (nu = 1e-6 m^2/s) between plates 1 mm apart, driven by a body force along the "
+        "periodic x axis (Re = 1). Errors are the largest deviation of any particle's u from "
+        "the analytic series at that time, in units of the steady centre speed. The walls' "
+        "friction mirrors the velocity into the wall (no slip at its surface); the Laplacian "
+        "is Morris et al.'s, normalised on the particles' lattice (kapka.sph.viscosity). The "
+        "incompressible solvers let the sheared lattice's layers shift by about 1% of a "
+        "spacing, which costs them accuracy at the finest resolution.",
+    )
+
+
 # ----------------------------------------------------------------------------- droplet
 
 
@@ -514,7 +610,7 @@ def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     )
 
 
-CASES = (hydrostatic, dam_break, inviscid_energy, droplet, solver_cost)
+CASES = (hydrostatic, dam_break, inviscid_energy, poiseuille, droplet, solver_cost)
 
 
 def run_validation(out: Path, quick: bool, log: Callable[[str], None] = print) -> list[CaseResult]:

@@ -38,6 +38,18 @@ class Box:
 
 
 @dataclass
+class Container(Box):
+    """The box that holds the fluid: walls on every face but those of its periodic axes."""
+
+    periodic: list[str] = setting(
+        [],
+        "",
+        'axes along which the fluid wraps around instead of meeting a wall, e.g. ["x"]',
+        choices=("x", "y", "z"),
+    )
+
+
+@dataclass
 class FluidBlock:
     """A block of fluid particles on a regular lattice of the fluid's spacing."""
 
@@ -81,7 +93,7 @@ class Fluid:
     )
     tait_exponent: float = setting(7.0, "", "exponent gamma of the Tait EOS", low=1.0)
     viscosity: float = setting(
-        1.0e-3, "m^2/s", "kinematic viscosity nu (Monaghan 2005 Laplacian)", low=0.0, high=1.5
+        1.0e-3, "m^2/s", "kinematic viscosity nu (Morris et al. 1997 Laplacian)", low=0.0, high=1.5
     )
     surface_tension: float = setting(
         0.0, "m^3/s^2", "cohesion kappa (Becker & Teschner 2007)", low=0.0
@@ -169,7 +181,7 @@ class Scene:
     simulation: Settings = field(default_factory=Settings)
     fluid: Fluid = field(default_factory=Fluid)
     walls: Walls = field(default_factory=Walls)
-    container: Box = field(default_factory=Box)
+    container: Container = field(default_factory=Container)
     blocks: list[FluidBlock] = field(default_factory=list)
     obstacles: list[Box] = field(default_factory=list)
     probes: list[Probe] = field(default_factory=list)

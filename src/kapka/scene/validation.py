@@ -28,6 +28,7 @@ def check_scene(scene: Scene, label: str) -> None:
         _check_box(box.min, box.max, d, label, name)
     for i, probe in enumerate(scene.probes):
         _check_length(probe.at, d, label, f"probes.{i}.at")
+    _check_periodic(scene, label)
     if not scene.blocks:
         raise SceneError(f"{label}: blocks: the scene has no fluid (add a [[blocks]] table)")
     c = scene.container
@@ -60,6 +61,30 @@ def check_scene(scene: Scene, label: str) -> None:
             f"{needed / 1e9:.3g} GB of memory, but only {available / 1e9:.3g} GB are available "
             f"(increase fluid.particle_radius or shrink the blocks)"
         )
+
+
+def _check_periodic(scene: Scene, label: str) -> None:
+    """A periodic axis exists in the scene, spans at least 3 support radii (so a pair has
+    one nearest image and the wrapped neighbour cells do not repeat), and needs the density
+    map's walls, whose container simply has no faces along it."""
+    c, where = scene.container, "container.periodic"
+    for axis in c.periodic:
+        a = "xyz".index(axis)
+        if a >= scene.dimension:
+            raise SceneError(f"{label}: {where}: a {scene.dimension}D scene has no {axis} axis")
+        length, least = c.max[a] - c.min[a], 3.0 * scene.support_radius
+        if length < least * (1 - 1e-9):
+            raise SceneError(
+                f"{label}: {where}: the container spans {length:g} m along {axis}, less than "
+                f"the {least:g} m (3 support radii) a periodic axis needs"
+            )
+    if c.periodic and scene.walls.method != "koschier2017":
+        raise SceneError(
+            f"{label}: {where}: periodic axes need walls.method = koschier2017 "
+            f"(got {scene.walls.method})"
+        )
+    if len(set(c.periodic)) != len(c.periodic):
+        raise SceneError(f"{label}: {where}: an axis is named twice")
 
 
 def _check_length(vector, d: int, label: str, where: str) -> None:

@@ -5,28 +5,27 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_w
+from .periodic import nearest_image
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def density_at(i, x, nbr, count, wall_sum, wall_count, mass, rest_density, inv_h, sigma):
+def density_at(i, x, nbr, count, wall_sum, wall_count, mat):
     """rho_i (float64); the neighbour list includes i itself, ``wall_sum`` is the boundary's
     sum_b V_b W_ib, written for the particles with ``wall_count`` > 0 only."""
+    inv_h = 1.0 / mat.h
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     fluid = 0.0
     for k in range(count[i]):
         j = nbr[i, k]
-        d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
-        fluid += kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
+        fluid += kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, mat.sigma)
     if wall_count[i] == 0:
-        return mass * fluid
-    return mass * fluid + rest_density * wall_sum[i]
+        return mat.mass * fluid
+    return mat.mass * fluid + mat.rest_density * wall_sum[i]
 
 
 @njit(cache=True, parallel=True, fastmath=True)
 def summation_density(x, nbr, count, wall_sum, wall_count, mat, rho):
     """rho_i of every fluid particle."""
-    inv_h = 1.0 / mat.h
     for i in prange(x.shape[0]):
-        rho[i] = density_at(
-            i, x, nbr, count, wall_sum, wall_count, mat.mass, mat.rest_density, inv_h, mat.sigma
-        )
+        rho[i] = density_at(i, x, nbr, count, wall_sum, wall_count, mat)

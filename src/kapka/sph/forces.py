@@ -2,7 +2,7 @@
 
 a_i = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij   (symmetric pressure gradient,
                                                            Koschier et al. 2019, Eq. 31)
-      + nu lap v_i                                       (Monaghan 2005, kapka.sph.viscosity)
+      + nu lap v_i                                   (Morris et al. 1997, kapka.sph.viscosity)
       - sum_j m_j Pi_ij grad W_ij                           (WCSPH: Monaghan 1992,
                                                            kapka.sph.artificial_viscosity)
       - (kappa / m_i) sum_j m_j x_ij W_ij                  (Becker & Teschner 2007, Eq. 8)
@@ -17,8 +17,9 @@ from numba import njit, prange
 
 from .artificial_viscosity import monaghan1992_pair
 from .kernels import kernel_grad_factor, kernel_w
+from .periodic import nearest_image
 from .surface_tension import becker_cohesion_pair
-from .viscosity import monaghan_pair
+from .viscosity import morris_pair
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -44,7 +45,7 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
         lap2 = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
-            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+            d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             r = np.sqrt(r2)
             g = kernel_grad_factor(r, inv_h, mat.sigma)
@@ -55,13 +56,13 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             s += monaghan1992_pair(
                 mat.artificial_viscosity, vdx, r2, h2, m, 0.5 * (rho[i] + rho[j]), g
             )
-            lap = monaghan_pair(vdx, r2, h2, m / rho[j], g, mat.dimension)
+            lap = morris_pair(r2, h2, m / rho[j], g)
             a0 += s * d0
             a1 += s * d1
             a2 += s * d2
-            lap0 += lap * d0
-            lap1 += lap * d1
-            lap2 += lap * d2
+            lap0 += lap * (vi0 - v[j, 0])
+            lap1 += lap * (vi1 - v[j, 1])
+            lap2 += lap * (vi2 - v[j, 2])
         a0 += mat.viscosity * lap0
         a1 += mat.viscosity * lap1
         a2 += mat.viscosity * lap2

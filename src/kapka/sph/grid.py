@@ -13,6 +13,10 @@ the same neighbours with 42% fewer distance tests. Measured on the 100k-particle
 of size h.
 
 Positions are always stored with three components; a 2D problem has z = 0 and n_z = 1.
+
+Along a periodic axis (kapka.sph.periodic) the grid spans exactly one period and a query's
+cells wrap around; if the period is not a whole number of cells the last cell is shorter, and
+the query reaches one cell further along that axis so that no neighbour across it is missed.
 """
 
 from dataclasses import dataclass
@@ -178,6 +182,62 @@ def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h
 
 
 @njit(cache=True, parallel=True)
+def build_periodic_neighbour_lists(
+    xq, queries, xs, cell_start, origin, inv_cell, dims, h, period, reach, nbr, count
+):  # fmt: skip
+    """:func:`build_neighbour_lists` with the cells wrapping around along the axes of
+    ``period`` > 0, ``reach[a]`` cells each way along axis a, and the pairs' distances
+    across the nearest image."""
+    capacity = nbr.shape[1]
+    h2 = h * h
+    for m in prange(queries.shape[0]):
+        i = queries[m]
+        p0, p1, p2 = xq[i, 0], xq[i, 1], xq[i, 2]
+        g0 = min(max(_cell_coord(p0, origin[0], inv_cell), 0), dims[0] - 1)
+        g1 = min(max(_cell_coord(p1, origin[1], inv_cell), 0), dims[1] - 1)
+        g2 = min(max(_cell_coord(p2, origin[2], inv_cell), 0), dims[2] - 1)
+        r2 = reach[2] if dims[2] > 1 else 0
+        k = 0
+        for o0 in range(-reach[0], reach[0] + 1):
+            c0 = _wrapped_cell(g0 + o0, dims[0], period[0])
+            if c0 < 0:
+                continue
+            for o1 in range(-reach[1], reach[1] + 1):
+                c1 = _wrapped_cell(g1 + o1, dims[1], period[1])
+                if c1 < 0:
+                    continue
+                for o2 in range(-r2, r2 + 1):
+                    c2 = _wrapped_cell(g2 + o2, dims[2], period[2])
+                    if c2 < 0:
+                        continue
+                    c = (c0 * dims[1] + c1) * dims[2] + c2
+                    for j in range(cell_start[c], cell_start[c + 1]):
+                        d0 = p0 - xs[j, 0]
+                        d1 = p1 - xs[j, 1]
+                        d2 = p2 - xs[j, 2]
+                        if period[0] > 0.0:
+                            d0 -= period[0] * np.rint(d0 / period[0])
+                        if period[1] > 0.0:
+                            d1 -= period[1] * np.rint(d1 / period[1])
+                        if period[2] > 0.0:
+                            d2 -= period[2] * np.rint(d2 / period[2])
+                        if d0 * d0 + d1 * d1 + d2 * d2 < h2:
+                            if k < capacity:
+                                nbr[i, k] = j
+                            k += 1
+        count[i] = k
+
+
+@njit(cache=True, inline="always")
+def _wrapped_cell(c, n, period):
+    """Cell coordinate c along an axis of n cells: wrapped if the axis is periodic, else c
+    itself, or -1 beyond the grid."""
+    if period > 0.0:
+        return c % n
+    return c if 0 <= c < n else -1
+
+
+@njit(cache=True, parallel=True)
 def gather_rows(src, order, dst):
     """dst[i] = src[order[i]] for 2D arrays, in parallel."""
     for i in prange(order.shape[0]):
@@ -211,8 +271,11 @@ class NeighbourSearch:
     1M particles the block starts at 1.1M cells instead of 19.9M, which saved 159 MB and
     39 ms a step (2 cores)."""
 
-    def __init__(self, domain: GridGeometry, h: float, capacity: int = 64):
+    def __init__(self, domain: GridGeometry, h: float, capacity: int = 64, period=None):
         self.domain = domain
+        self.period = np.zeros(3) if period is None else np.asarray(period, float)
+        whole = np.abs(self.period / domain.cell_size - np.rint(self.period / domain.cell_size))
+        self.reach = np.where(whole < 1e-6, CELLS_PER_SUPPORT, CELLS_PER_SUPPORT + 1)
         self.geometry = domain  # the grid of the last sort
         self.h = h
         self.capacity = capacity
@@ -230,7 +293,7 @@ class NeighbourSearch:
         inside = cells != OUTSIDE
         if not inside.all():
             cells = cells[inside]
-        if cells.shape[0] > 0:
+        if cells.shape[0] > 0 and not self.period.any():  # a periodic grid stays whole
             lower, upper = cell_bounds(cells, d.dims)
             self.geometry = d.block(lower, upper)
             reindex_cells(cells, d.dims, lower, self.geometry.dims)
@@ -261,9 +324,11 @@ class NeighbourSearch:
             if self._nbr.shape[0] < n or self._nbr.shape[1] != self.capacity:
                 self._nbr = np.empty((n, self.capacity), np.int32)
             nbr = self._nbr[:n]
-            build_neighbour_lists(
-                xq, queries, xs, cell_start, g.origin, self._inv_cell, g.dims, self.h, nbr, count
-            )
+            grid = (xq, queries, xs, cell_start, g.origin, self._inv_cell, g.dims, self.h)
+            if self.period.any():
+                build_periodic_neighbour_lists(*grid, self.period, self.reach, nbr, count)
+            else:
+                build_neighbour_lists(*grid, nbr, count)
             most = int(count.max()) if count.size else 0
             if most <= self.capacity:
                 return nbr, count

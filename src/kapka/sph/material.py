@@ -10,7 +10,7 @@ class Material(NamedTuple):
     rest_density: float
     stiffness: float
     exponent: float  # 1 = linear EOS, else Tait exponent gamma
-    viscosity: float
+    viscosity: float  # nu times the Laplacian's lattice normalization (kapka.sph.viscosity)
     artificial_viscosity: float  # alpha c h of WCSPH's Monaghan 1992 term, 0 otherwise
     wall_viscosity: float
     surface_tension: float
@@ -20,6 +20,13 @@ class Material(NamedTuple):
     h: float
     sigma: float
     dimension: int
+    periodic: bool = False  # any axis periodic (kapka.sph.periodic)
+    period_x: float = 0.0  # the container's length along a periodic axis, else 0
+    period_y: float = 0.0  # (kapka.sph.periodic)
+    period_z: float = 0.0
+    inverse_period_x: float = 0.0  # 1 / period, 0 where not periodic
+    inverse_period_y: float = 0.0
+    inverse_period_z: float = 0.0
 
     def with_gravity(self, gravity) -> "Material":
         """The same constants under another gravity vector."""

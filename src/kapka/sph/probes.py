@@ -17,18 +17,22 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import kernel_w
+from .periodic import nearest_image
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def kernel_sums(xq, xs, values, nbr, count, volume, inv_h, sigma, weight, weighted):
+def kernel_sums(xq, xs, values, nbr, count, mat, weight, weighted):
     """weight_i = sum_j V W(xq_i - xs_j) and weighted_i = sum_j V values_j W(...)."""
+    volume, inv_h = mat.mass / mat.rest_density, 1.0 / mat.h
     for i in prange(xq.shape[0]):
         w_sum = 0.0
         v_sum = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
-            d0, d1, d2 = xq[i, 0] - xs[j, 0], xq[i, 1] - xs[j, 1], xq[i, 2] - xs[j, 2]
-            w = volume * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+            d0, d1, d2 = nearest_image(
+                xq[i, 0] - xs[j, 0], xq[i, 1] - xs[j, 1], xq[i, 2] - xs[j, 2], mat
+            )
+            w = volume * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, mat.sigma)
             w_sum += w
             v_sum += w * values[j]
         weight[i] = w_sum

@@ -14,6 +14,7 @@ kapka.simulation counts.
 from numba import njit, prange
 
 from .kernels import kernel_tail_moment
+from .periodic import nearest_image
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -23,16 +24,19 @@ def becker_cohesion_pair(kappa, mass_ratio, w):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def becker_cohesion_energy(x, nbr, count, kappa, mass, inv_h, sigma):
+def becker_cohesion_energy(x, nbr, count, mat):
     """The cohesion's potential energy U (J) over the neighbour lists (each pair twice)."""
+    inv_h = 1.0 / mat.h
     total = 0.0
     for i in prange(x.shape[0]):
         own = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
             if j != i:
-                d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+                d0, d1, d2 = nearest_image(
+                    x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
+                )
                 r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-                own += kernel_tail_moment(r, inv_h, sigma)
+                own += kernel_tail_moment(r, inv_h, mat.sigma)
         total += own
-    return -0.5 * kappa * mass * total
+    return -0.5 * mat.surface_tension * mat.mass * total

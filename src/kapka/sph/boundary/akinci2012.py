@@ -27,7 +27,7 @@ from numba import njit, prange
 from ..grid import GridGeometry, NeighbourSearch, cell_indices, cells_within_reach
 from ..kernels import kernel_grad_factor, kernel_w
 from ..material import Material
-from ..viscosity import monaghan_pair
+from ..viscosity import morris_pair
 from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid_box
 
 
@@ -155,7 +155,8 @@ def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out):
     """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
-    Eq. 11 friction (Monaghan's Laplacian against a wall at rest, times walls.viscosity)."""
+    Eq. 11 friction (Morris' Laplacian against a wall at rest, times walls.viscosity; the
+    particles do not know the wall's surface, so their velocity is zero, not mirrored)."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
@@ -169,6 +170,7 @@ def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out)
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
+        drag = 0.0
         for k in range(count[i]):
             b = nbr[i, k]
             d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
@@ -176,15 +178,14 @@ def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out)
             g = kernel_grad_factor(np.sqrt(r2), inv_h, mat.sigma)
             p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
             s = -wall_pressure * vb[b] * (pi_term + p_wall * inv_rho2) * g
-            if mat.wall_viscosity != 0.0:
-                vdx = vi0 * d0 + vi1 * d1 + vi2 * d2
-                s += mat.wall_viscosity * monaghan_pair(vdx, r2, h2, vb[b], g, mat.dimension)
+            drag += morris_pair(r2, h2, vb[b], g)
             a0 += s * d0
             a1 += s * d1
             a2 += s * d2
-        out[i, 0] = a0
-        out[i, 1] = a1
-        out[i, 2] = a2
+        drag *= mat.wall_viscosity
+        out[i, 0] = a0 + drag * vi0
+        out[i, 1] = a1 + drag * vi1
+        out[i, 2] = a2 + drag * vi2
 
 
 def wall_scale(

@@ -12,9 +12,11 @@ then normalised so that the whole kernel integrates to exactly 1 (the rule misse
   axis k because W is symmetric under swapping axes. F(u) with any |u_k| >= 1 is the
   clamped value: the kernel has support 1.
 - For the half-space s_n > d (a flat wall at distance d), on ``NODES`` + 1 distances in
-  [0, 1]: its kernel integral psi(d), the moments T0 = int (grad W) s^T ds and
-  T1 = int (grad W) s^T / (|s|^2 + 0.01) ds along the normal (n) and along one tangent (t).
-  T0 at d = 0 is -1/2 I (half of int (grad W) s^T = -I).
+  [0, 1]: its kernel integral psi(d), the moments T0 = int (grad W) s^T ds along the normal
+  (n) and along one tangent (t), and the no-slip moment
+  N = int 2 s_n (s . grad W) / (|s|^2 + 0.01) ds of Morris' Laplacian against a velocity
+  mirrored into the wall (kapka.sph.viscosity). T0 at d = 0 is -1/2 I (half of
+  int (grad W) s^T = -I).
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ def box_tables(dimension: int) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=2)
 def half_space_tables(dimension: int) -> np.ndarray:
-    """Rows psi, T0_n, T0_t, T1_n, T1_t of the half-space s_n > d, at d = k / NODES."""
+    """Rows psi, T0_n, T0_t, N of the half-space s_n > d, at d = k / NODES."""
     m = NODES * FINE
     step = 1.0 / m
     normal = (np.arange(m) + 0.5) * step  # s_n in (0, 1)
@@ -94,8 +96,8 @@ def half_space_tables(dimension: int) -> np.ndarray:
     r2 = sn2 + (radial**2)[None, :]
     w = _kernel_on(normal, radial)
     g = _kernel_on(normal, radial, grad=True)
-    damp = 1.0 / (r2 + SOFTENING)
-    integrands = [w, g * sn2, g * tangent2[None, :], g * sn2 * damp, g * tangent2[None, :] * damp]
+    no_slip = 2.0 * normal[:, None] * g * r2 / (r2 + SOFTENING)
+    integrands = [w, g * sn2, g * tangent2[None, :], no_slip]
     rows = np.zeros((len(integrands), NODES + 1))
     for row, f in zip(rows, integrands, strict=True):
         per_layer = (f * weight[None, :]).sum(axis=1)  # integral over the tangent plane

@@ -14,12 +14,16 @@ SDF samples, no set-up beyond the tables, and exact up to their trilinear interp
 
 Where the solvers need more than Psi and grad Psi, each face within reach of a particle acts
 as a half-space with the tabulated moments T0 = int grad W (x - y)^T and
-T1 = int grad W (x - y)^T / (|x - y|^2 + 0.01 h^2), scaled together so that their psi adds up
-to the exact Psi (a corner is not counted twice):
+N = int 2 s_n (s . grad W) / (|s|^2 + 0.01 h^2) (kapka.sph.boundary.kernel_integrals), scaled
+together so that their psi adds up to the exact Psi (a corner is not counted twice):
 
 - WCSPH's wall pressure with the hydrostatic mirror p_b = p_i + rho_i g . (x_b - x_i) of
   kapka.sph.boundary.akinci2012: -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g);
-- friction (Akinci 2012, Eq. 11, in the continuum): 2 (d + 2) walls.viscosity T1 v_i.
+- no-slip friction: Morris' Laplacian (kapka.sph.viscosity) against the velocity mirrored
+  into the wall, v(y) = -v_i (depth of y behind the real surface) / d_i (Morris et al. 1997,
+  Sec. 3.3, in the continuum), so v_i - v(y) = v_i s_n / d_i and the wall adds
+  walls.viscosity gamma N v_i / d_i, d_i the particle's distance from the real surface (at
+  least half a diameter, a lattice's first row, which keeps the term bounded).
 
 A fluid particle that ends up inside a solid is put back on its surface and loses the velocity
 into it (as SPlisHSPlasH does for its maps), so no particle leaves through a wall.
@@ -59,9 +63,13 @@ class Koschier2017:
         self.dimension = d
         volume = material.mass / material.rest_density
         self.fit = flat_wall_fit(d, diameter, self.h, volume)
+        self.diameter = diameter
         offset = self.fit.offset
         c = scene.container
         self.container = (_xyz(c.min, -np.inf), _xyz(c.max, np.inf))
+        for axis in c.periodic:  # no faces along a periodic axis
+            a = "xyz".index(axis)
+            self.container[0][a], self.container[1][a] = -np.inf, np.inf
         self.obstacles = obstacle_corners(scene.obstacles)
         # the solids as the kernel sees them: every surface ``offset`` behind the real one,
         # except where an obstacle stands on the container's walls
@@ -121,7 +129,8 @@ class Koschier2017:
         """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
         written where count_i > 0 only."""
         fit = self.fit
-        args = (self.near, *self._boxes, fit.gamma, fit.xi, self.faces, self.half)
+        args = (self.near, *self._boxes, fit.gamma, fit.xi, self.faces, self.half, fit.offset)
+        args += (0.5 * self.diameter,)
         wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
 
     @property
@@ -218,13 +227,11 @@ class CornerFit:
 
     def boxes(self, lower, upper) -> list[tuple]:
         """The weighted boxes of every edge and corner of the container [lower, upper] (the
-        kernel's walls), behind its faces."""
+        kernel's walls), behind its faces; an axis without faces (periodic) has none."""
         out = []
-        d = self.dimension
+        walled = [a for a in range(self.dimension) if np.isfinite(lower[a])]
         for axes, weight in ((2, self.edge_weight), (3, self.corner_weight)):
-            if axes > d:
-                continue
-            for chosen in itertools.combinations(range(d), axes):
+            for chosen in itertools.combinations(walled, axes):
                 for sides in itertools.product((0, 1), repeat=axes):
                     lo, hi = np.full(3, -np.inf), np.full(3, np.inf)
                     for a, side in zip(chosen, sides, strict=True):
@@ -450,14 +457,19 @@ def _half(table, row, q):
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_forces(
     x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
-    mat, with_pressure, out
+    offset, closest, mat, with_pressure, out
 ):  # fmt: skip
     """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) (if
-    ``with_pressure``) and friction 2 (d + 2) nu_wall gamma T1 v_i of the particles ``near``,
-    T0 and T1 summed over the faces within reach and scaled so that their psi is Psi."""
+    ``with_pressure``) and no-slip friction nu_wall gamma sum_faces N / d_i v_i of the
+    particles ``near``, d_i = max(distance - ``offset``, ``closest``) from a face's real
+    surface, T0 and N summed over the faces within reach and scaled so that their psi is
+    Psi."""
     h = mat.h
-    friction = 2.0 * (dimension + 2) * mat.wall_viscosity * inv_h * inv_h
-    g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
+    friction = mat.wall_viscosity * inv_h  # N / h: N scales as 1 / h
+    # the hydrostatic mirror has no head along a periodic axis (kapka.sph.periodic)
+    g0 = mat.gravity_x if mat.period_x == 0.0 else 0.0
+    g1 = mat.gravity_y if mat.period_y == 0.0 else 0.0
+    g2 = mat.gravity_z if mat.period_z == 0.0 else 0.0
     for m in prange(near.shape[0]):
         i = near[m]
         x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
@@ -467,13 +479,10 @@ def wall_forces(
         )
         weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
         t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
-        t1 = 0.0
-        e0x = 0.0  # each axis' normal excess T_n - T_t of T0 and T1
+        e0x = 0.0  # each axis' normal excess T0_n - T0_t
         e0y = 0.0
         e0z = 0.0
-        e1x = 0.0
-        e1y = 0.0
-        e1z = 0.0
+        slip = 0.0  # sum of the faces' N (tabulated for h = 1) / d_i
         for f in range(faces.shape[0]):
             axis = int(faces[f, 0])
             xa = x0 if axis == 0 else (x1 if axis == 1 else x2)
@@ -488,25 +497,21 @@ def wall_forces(
                 continue
             q = dist * inv_h
             weight += _half(half, 0, q)
-            tangential0, tangential1 = _half(half, 2, q), _half(half, 4, q)
+            tangential0 = _half(half, 2, q)
             t0 += tangential0
-            t1 += tangential1
             excess0 = _half(half, 1, q) - tangential0  # the normal is +-e_axis
-            excess1 = _half(half, 3, q) - tangential1
             if axis == 0:
                 e0x += excess0
-                e1x += excess1
             elif axis == 1:
                 e0y += excess0
-                e1y += excess1
             else:
                 e0z += excess0
-                e1z += excess1
+            slip += _half(half, 3, q) / max(dist - offset, closest)
         scale = gamma * psi / weight if weight > 0.0 else 0.0
-        f0 = friction * scale
-        a0 = f0 * (t1 + e1x) * v0
-        a1 = f0 * (t1 + e1y) * v1
-        a2 = f0 * (t1 + e1z) * v2
+        f0 = friction * scale * slip
+        a0 = f0 * v0
+        a1 = f0 * v1
+        a2 = f0 * v2
         if with_pressure:
             c = -mat.rest_density / (rho[i] * rho[i])
             push = 2.0 * p[i] * gamma

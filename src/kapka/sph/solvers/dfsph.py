@@ -74,8 +74,8 @@ class DFSPHSettings:
 
 @njit(cache=True, parallel=True, fastmath=True)
 def error_and_kappa_step(
-    v, x, nbr, count, volume, inv_h, sigma, wall_grad, rho_ratio, dt, density, fewest, alpha,
-    kappa_total, kappa_step
+    v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha, kappa_total,
+    kappa_step
 ):  # fmt: skip
     """One pass of a solver iteration: the source of every particle (the predicted compression
     rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
@@ -86,7 +86,7 @@ def error_and_kappa_step(
     scale = 1.0 / (dt * dt) if density else 1.0 / dt
     error = 0.0
     for i in prange(v.shape[0]):
-        rate = divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad)
+        rate = divergence_at(i, v, x, nbr, count, mat, wall_grad)
         if density:
             source = rho_ratio[i] - 1.0 + dt * rate
         else:

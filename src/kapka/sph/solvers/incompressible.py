@@ -20,7 +20,6 @@ class IncompressibleSolver(Solver):
 
     def __init__(self, sim, settings):
         super().__init__(sim, settings)
-        self.volume = sim.material.mass / sim.material.rest_density
         self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
         self.alpha = np.zeros(0, np.float32)
         self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
@@ -51,7 +50,7 @@ class IncompressibleSolver(Solver):
         wall_sum = self.buffer("wall_sum", (sim.particle_count,))
         sim.boundary.volume_sums(sim.x, wall_sum)
         summation_density(sim.x, sim.nbr, sim.count, wall_sum, sim.boundary.count, mat, sim.rho)
-        gravity = sim.gravity_at(sim.time)
+        gravity = np.where(sim.period > 0, 0.0, sim.gravity_at(sim.time))  # no head along them
         sim.p[:] = hydrostatic_pressure(
             sim.scene,
             sim.x,
@@ -91,9 +90,7 @@ class IncompressibleSolver(Solver):
             wall_sum,
             wall_grad_sum,
             sim.boundary.count,
-            self.volume,
-            1.0 / sim.h,
-            sim.material.sigma,
+            sim.material,
             self.rho_ratio,
             self.alpha,
             self.wall_grad,
@@ -108,8 +105,6 @@ class IncompressibleSolver(Solver):
             sim.x,
             sim.nbr,
             sim.count,
-            self.volume,
-            1.0 / sim.h,
-            sim.material.sigma,
+            sim.material,
             self.wall_grad,
         )

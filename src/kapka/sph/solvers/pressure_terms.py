@@ -20,18 +20,19 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import kernel_grad_factor, kernel_w
+from ..periodic import nearest_image
 
 
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, volume, inv_h, sigma, rho_ratio, alpha,
-    wall_grad
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
 ):  # fmt: skip
     """In one pass over the neighbours: rho_i / rho0 by summation, the DFSPH factor
     alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier 2017,
     Eq. 12, walls in the first sum only) and the boundary's sum_b V_b grad W_ib (wall_grad[i],
     from ``wall_grad_sum``; the boundary's sums are read where ``wall_count`` > 0, zero
     elsewhere)."""
+    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(x.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         ratio = 0.0
@@ -41,7 +42,7 @@ def density_and_factor(
         squares = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
-            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+            d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
             r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             ratio += volume * kernel_w(r, inv_h, sigma)
             g = volume * kernel_grad_factor(r, inv_h, sigma)
@@ -67,29 +68,31 @@ def density_and_factor(
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad):
+def divergence_at(i, v, x, nbr, count, mat, wall_grad):
     """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . sum_b V_b grad W_ib."""
+    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
     total = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
     for k in range(count[i]):
         j = nbr[i, k]
-        d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+        d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
         g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
         total += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
     return total
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def velocity_divergence(v, x, nbr, count, volume, inv_h, sigma, wall_grad, out):
+def velocity_divergence(v, x, nbr, count, mat, wall_grad, out):
     """out_i = D(rho_i/rho0)/Dt of every particle (:func:`divergence_at`)."""
     for i in prange(v.shape[0]):
-        out[i] = divergence_at(i, v, x, nbr, count, volume, inv_h, sigma, wall_grad)
+        out[i] = divergence_at(i, v, x, nbr, count, mat, wall_grad)
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def apply_kappa(v, x, nbr, count, volume, inv_h, sigma, wall_grad, kappa, dt):
+def apply_kappa(v, x, nbr, count, mat, wall_grad, kappa, dt):
     """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i sum_b V_b grad W_ib)."""
+    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(v.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         ki = kappa[i]
@@ -98,7 +101,7 @@ def apply_kappa(v, x, nbr, count, volume, inv_h, sigma, wall_grad, kappa, dt):
         a2 = ki * wall_grad[i, 2]
         for k in range(count[i]):
             j = nbr[i, k]
-            d0, d1, d2 = xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2]
+            d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
             g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
             s = (ki + kappa[j]) * g
             a0 += s * d0

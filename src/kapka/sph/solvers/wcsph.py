@@ -71,11 +71,8 @@ def eos_energy(rho, mat) -> float:
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_pressure(x, nbr, count, wall_sum, wall_count, mat, rho, p):
     """Summation density (fluid and wall) and EOS pressure of every fluid particle."""
-    inv_h = 1.0 / mat.h
     for i in prange(x.shape[0]):
-        density = density_at(
-            i, x, nbr, count, wall_sum, wall_count, mat.mass, mat.rest_density, inv_h, mat.sigma
-        )
+        density = density_at(i, x, nbr, count, wall_sum, wall_count, mat)
         rho[i] = density
         p[i] = pressure_from_density(density, mat)
 

@@ -9,7 +9,7 @@ import kapka
 from kapka.sph.forces import accelerations
 from kapka.sph.material import Material
 from kapka.sph.solvers.wcsph import eos_energy, pressure_from_density
-from kapka.sph.surface_tension import becker_cohesion_energy
+from kapka.sph.surface_tension import SURFACE_TENSIONS, cohesion_energy
 
 # Martin & Moyce's dam break at a/25, no viscosity anywhere: the case that doubled its energy
 INVISCID = [
@@ -24,8 +24,8 @@ INVISCID = [
 def _material(exponent):
     return Material(
         mass=1.0, rest_density=1000.0, stiffness=2e5, exponent=exponent, viscosity=0.0,
-        artificial_viscosity=0.0, wall_viscosity=0.0, surface_tension=0.0, gravity_x=0.0,
-        gravity_y=0.0, gravity_z=0.0, h=0.1, sigma=1.0, dimension=3,
+        artificial_viscosity=0.0, wall_viscosity=0.0, becker_cohesion=0.0, akinci_cohesion=0.0,
+        gravity_x=0.0, gravity_y=0.0, gravity_z=0.0, h=0.1, sigma=1.0, dimension=3,
     )  # fmt: skip
 
 
@@ -39,10 +39,10 @@ def test_eos_energy_is_the_integral_of_p_over_rho_squared(exponent):
         assert eos_energy(np.array([rho]), mat) == pytest.approx(expected, rel=1e-6, abs=1e-12)
 
 
-def test_cohesion_force_is_minus_the_gradient_of_its_potential():
-    scene = kapka.load_scene(
-        "droplet", {"fluid.viscosity": 0.0, "fluid.surface_tension": 0.5, "gravity": 0.0}
-    )
+@pytest.mark.parametrize("model", list(SURFACE_TENSIONS))
+def test_cohesion_force_is_minus_the_gradient_of_its_potential(model):
+    overrides = {"fluid.viscosity": 0.0, "fluid.surface_tension_model": model, "gravity": 0.0}
+    scene = kapka.load_scene("droplet", overrides)
     sim = kapka.Simulation(scene)
     rng = np.random.default_rng(1)
     sim.x += rng.normal(0, 0.1 * sim.diameter, sim.x.shape).astype(np.float32)
@@ -51,14 +51,15 @@ def test_cohesion_force_is_minus_the_gradient_of_its_potential():
     x = sim.x.astype(np.float64)
 
     def energy(points):
-        return becker_cohesion_energy(points, sim.nbr, sim.count, mat)
+        return cohesion_energy(points, sim.nbr, sim.count, mat)
 
     no_wall = np.zeros((sim.particle_count, 3))
     a = np.zeros_like(sim.a)
     rho = np.full(sim.particle_count, mat.rest_density, np.float32)
     zero = np.zeros(sim.particle_count, np.float32)
+    flat = np.zeros((sim.particle_count, 3))  # no curvature term: the cohesion alone
     accelerations(sim.x, 0 * sim.v, rho, zero, sim.nbr, sim.count, mat, False, no_wall,
-                  np.zeros(sim.particle_count, np.int32), a)  # fmt: skip
+                  np.zeros(sim.particle_count, np.int32), flat, a)  # fmt: skip
     step = 1e-4 * sim.diameter
     for i in rng.choice(sim.particle_count, 5, replace=False):
         for axis in range(3):

@@ -9,6 +9,7 @@ import kapka
 from kapka.sph.forces import accelerations
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.wcsph import density_and_pressure
+from kapka.sph.surface_tension.akinci2013 import surface_normals
 
 
 @pytest.mark.parametrize("dimension", [2, 3])
@@ -25,7 +26,11 @@ def test_pair_forces_sum_to_zero(dimension):
     density_and_pressure(sim.x, sim.nbr, sim.count, no_wall, far, mat, sim.rho, sim.p)
     assert (sim.p > 0).mean() > 0.5
     wall = np.zeros((sim.particle_count, 3))
-    accelerations(sim.x, sim.v, sim.rho, sim.p, sim.nbr, sim.count, mat, True, wall, far, sim.a)
+    normal = np.empty((sim.particle_count, 3))  # Akinci's curvature term included
+    surface_normals(sim.x, sim.rho, sim.nbr, sim.count, mat, normal)
+    assert mat.akinci_cohesion > 0 and np.abs(normal).max() > 0.1
+    args = (sim.nbr, sim.count, mat, True, wall, far, normal, sim.a)
+    accelerations(sim.x, sim.v, sim.rho, sim.p, *args)
     total = np.abs(sim.a.astype(np.float64).sum(axis=0))
     scale = np.abs(sim.a.astype(np.float64)).sum(axis=0).max()
     assert scale > 0
@@ -38,9 +43,10 @@ def test_pair_forces_sum_to_zero(dimension):
 def test_momentum_constant_over_a_run(solver):
     sim = kapka.Simulation(compressed_blob(3, solver))
     before = sim.v.astype(np.float64).sum(axis=0) * sim.material.mass
-    sim.run()
+    pushed = []
+    sim.run(on_step=lambda s: pushed.append(np.abs(s.p).max()))
     after = sim.v.astype(np.float64).sum(axis=0) * sim.material.mass
     assert sim.steps > 3 and sim.stats.particles_lost == 0
-    assert np.abs(sim.p).max() > 0  # the pressure solver did push
+    assert max(pushed) > 0  # the pressure solver did push
     typical = sim.material.mass * sim.particle_count * 0.3
     assert np.abs(after - before).max() / typical < 1e-4

@@ -97,7 +97,8 @@ def test_fluid_falls_along_the_gravity_vector():
     sim.run()
     moved = sim.x.astype(np.float64).mean(axis=0) - start
     np.testing.assert_allclose(moved[:2], [3.0 * 0.05**2 / 2, -4.0 * 0.05**2 / 2], rtol=0.05)
-    assert moved[0] / moved[1] == pytest.approx(-3.0 / 4.0, rel=1e-3) and moved[2] == 0.0
+    assert moved[0] / moved[1] == pytest.approx(-3.0 / 4.0, rel=1e-3)
+    assert abs(moved[2]) < 1e-6 * abs(moved[1])  # none across the vector but round-off
 
 
 def test_gravity_switch_and_ramp():

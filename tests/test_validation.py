@@ -96,22 +96,10 @@ def test_droplet_without_gravity_pulls_itself_round():
 INCOMPRESSIBLE = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
 
 
-RESTLESS = pytest.mark.xfail(
-    strict=True,
-    reason="issue 11: DFSPH's 40-layer column at rest moves at 0.1-0.3 m/s and gains energy",
-)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("scene_name", "solver"),
-    [
-        pytest.param(
-            scene, solver, marks=RESTLESS if (scene, solver) == ("hydrostatic", "dfsph") else ()
-        )
-        for scene in ("hydrostatic", "cube")
-        for solver in INCOMPRESSIBLE
-    ],
+    [(scene, solver) for scene in ("hydrostatic", "cube") for solver in INCOMPRESSIBLE],
 )
 def test_incompressible_solvers_keep_the_density_error_below_their_tolerance(scene_name, solver):
     """DFSPH and IISPH, 2D column at rest and the 3D cube's impact: the average density error

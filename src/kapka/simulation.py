@@ -23,7 +23,7 @@ from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
 from .sph.periodic import inverse, periods, wrap_positions
 from .sph.solvers import SOLVERS
-from .sph.surface_tension import becker_cohesion_energy
+from .sph.surface_tension import cohesion_energy, strength
 from .sph.time_step import max_norms, stable_time_step
 from .sph.viscosity import lattice_normalization
 
@@ -147,6 +147,8 @@ class Simulation:
         diameter = 2.0 * f.particle_radius
         self.diameter = diameter
         volume = particle_volume(d, diameter, self.h)
+        model = f.surface_tension_model
+        cohesion = strength(model, f.surface_tension, d, diameter, self.h, f.rest_density * volume)
         self.lattice_neighbours = lattice_neighbours(d, diameter, self.h)
         self.gravity_vector = scene.gravity_vector
         c = scene.container
@@ -160,7 +162,8 @@ class Simulation:
             viscosity=f.viscosity * lattice_normalization(d, diameter, self.h),
             artificial_viscosity=0.0,  # set by a solver that uses it
             wall_viscosity=scene.walls.viscosity,
-            surface_tension=f.surface_tension,
+            becker_cohesion=cohesion if model == "becker2007" else 0.0,
+            akinci_cohesion=cohesion if model == "akinci2013" else 0.0,
             gravity_x=self.gravity_vector[0],
             gravity_y=self.gravity_vector[1],
             gravity_z=self.gravity_vector[2],
@@ -364,8 +367,9 @@ class Simulation:
         total = mechanical_energy(self.x, self.v, mat.mass, self.head_gravity, self.floor)
         total -= self.body_work
         total += self.solver.internal_energy()
-        if mat.surface_tension != 0.0 and self.count.shape[0] == self.particle_count:
-            total += becker_cohesion_energy(self.x, self.nbr, self.count, mat)
+        cohesive = mat.becker_cohesion != 0.0 or mat.akinci_cohesion != 0.0
+        if cohesive and self.count.shape[0] == self.particle_count:  # neighbours of these x
+            total += cohesion_energy(self.x, self.nbr, self.count, mat)
         return total
 
     def energy_band(self) -> float:

@@ -480,85 +480,111 @@ def caliper_ratio(points: np.ndarray, directions: int = 400, trim: float = 0.0) 
     return float(widths.max() / widths.min())
 
 
-def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """A cube without gravity pulls itself round, overshoots and oscillates about a ball.
+def quadrupole(points: np.ndarray) -> float:
+    """<z^2> - (<x^2> + <y^2>) / 2 about the centre: the n = 2 deformation along z (0 for a
+    ball and for a cube, whose deformation is n = 4 and higher)."""
+    x = points - points.mean(axis=0)
+    return float((x[:, 2] ** 2).mean() - 0.5 * ((x[:, 0] ** 2).mean() + (x[:, 1] ** 2).mean()))
 
-    The caliper ratio (largest over smallest width) is 1 each time the drop passes through
-    the ball; for the n = 2 mode that happens twice a period, and Rayleigh (1879) gives
-    omega^2 = 8 sigma / (rho R^3). The measured period yields the surface tension sigma_eff
-    that the cohesion model (Becker & Teschner 2007) amounts to at each resolution.
-    """
+
+def first_swing(t: np.ndarray, q: np.ndarray) -> tuple[float, float]:
+    """(period, decay) of an oscillation released from its largest deformation q[0]: the
+    period from the first opposite extreme to the next same-signed one (twice their time
+    apart), the decay their ratio of amplitudes (per half period); NaN if there is none."""
+    sign = np.sign(q[0])
+    turn = [k for k in range(1, len(q) - 1) if sign * q[k] <= sign * q[k - 1]
+            and sign * q[k] < sign * q[k + 1] and sign * q[k] < 0]  # fmt: skip
+    if not turn:
+        return math.nan, math.nan
+    low = turn[0]
+    back = [k for k in range(low + 1, len(q) - 1) if sign * q[k] >= sign * q[k - 1]
+            and sign * q[k] > sign * q[k + 1]]  # fmt: skip
+    if not back:
+        return math.nan, math.nan
+    high = back[0]
+    return 2.0 * float(t[high] - t[low]), abs(q[high] / q[low])
+
+
+def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
+    """A block of water 2.4 x 2.4 x 3.0 cm without gravity pulls itself round and oscillates
+    about a ball in Rayleigh's (1879) n = 2 mode, omega^2 = 8 sigma / (rho R^3), its amplitude
+    decaying. Measured from the quadrupole moment of the particles (:func:`quadrupole`),
+    which the higher modes of a block's corners do not enter, at two resolutions. Pass: the
+    block ends round (trimmed caliper ratio below 1.1), and the period within 10% of
+    Rayleigh's with a decaying amplitude."""
     plt = _plt()
-    side = 0.24
-    counts = (12, 16) if quick else (12, 20)
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    counts = ((10, 12), (12, 15)) if quick else ((12, 15), (16, 20))
+    fig, (ax_shape, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5))
     rows, passed = [], True
-    for n in counts:
-        radius = side / (2 * n)
+    for across, along in counts:
+        diameter = 0.024 / across
         scene = load_scene(
             "droplet",
             {
-                "fluid.particle_radius": radius,
-                "blocks.0.count": [n] * 3,
-                "simulation.duration": 2.5,
+                "fluid.particle_radius": diameter / 2,
+                "blocks.0.count": [across, across, along],
+                "simulation.duration": 1.2,
+                "simulation.output_rate": 200.0,
             },
         )
-        times, ratios = [], []
+        times, ratios, moments = [], [], []
 
-        def on_frame(frame, sim, times=times, ratios=ratios):
+        def on_frame(frame, sim, times=times, ratios=ratios, moments=moments):
             times.append(frame.time)
             ratios.append(caliper_ratio(frame.position, trim=0.01))
+            moments.append(quadrupole(frame.position))
 
         t0 = time.perf_counter()
         stats, _, failure = _run(scene, on_frame)
-        t, c = np.array(times), np.array(ratios)
-        inner = np.arange(1, len(c) - 1)
-        minima = inner[(c[inner] < c[inner - 1]) & (c[inner] <= c[inner + 1]) & (c[inner] < 1.1)]
-        round_passes = t[minima]
-        period = 2 * float(np.mean(np.diff(round_passes))) if len(round_passes) >= 2 else math.nan
-        volume = stats.particles * (2 * radius) ** 3
-        big_r = (3 * volume / (4 * math.pi)) ** (1 / 3)
-        sigma = (
-            scene.fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / 8
-            if math.isfinite(period)
-            else math.nan
-        )
-        ok = bool(c.min() < 1.1) and not failure
+        t, q = np.array(times), np.array(moments)
+        period, decay = first_swing(t, q)
+        fluid = scene.fluid
+        big_r = (3 * stats.particles * diameter**3 / (4 * math.pi)) ** (1 / 3)
+        omega2 = 8 * fluid.surface_tension / (fluid.rest_density * big_r**3)
+        rayleigh = 2 * math.pi / math.sqrt(omega2)
+        sigma = fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / 8
+        round_end = max(ratios[-int(0.2 * scene.simulation.output_rate) :])
+        ok = round_end < 1.1 and abs(period / rayleigh - 1) < 0.10 and decay < 1.0 and not failure
         passed &= ok
         rows.append(
-            f"| {n}^3 ({stats.particles:,}) | {radius * 4:.4f} m | {c[0]:.2f}, "
-            f"{c.min():.3f}, {c[-1]:.3f} | {period:.3f} s | {sigma:.3g} N/m | "
-            f"{_verdict(ok, failure)} |"
+            f"| {across} x {across} x {along} ({stats.particles:,}) | {4 * diameter / 2:.4f} m | "
+            f"{ratios[0]:.2f} -> {round_end:.3f} | {period:.3f} s | {rayleigh:.3f} s | "
+            f"{decay:.2f} | {sigma:.3g} N/m | {_verdict(ok, failure)} |"
         )
         log(
-            f"  droplet {n}^3: period {period:.3f} s, sigma_eff {sigma:.3g} N/m "
-            f"({time.perf_counter() - t0:.0f} s)"
+            f"  droplet {across}x{across}x{along}: period {period:.3f} s, Rayleigh "
+            f"{rayleigh:.3f} s, sigma_eff {sigma:.3g} N/m ({time.perf_counter() - t0:.0f} s)"
         )
-        ax.plot(t, c, label=f"{n}^3 particles, h = {4 * radius:.3f} m")
-    ax.axhline(1.1, color="grey", ls="--", lw=0.8)
-    ax.set(xlabel="t [s]", ylabel="trimmed caliper ratio", title="droplet: cube to ball")
-    ax.legend()
+        label = f"{stats.particles:,} particles"
+        ax_shape.plot(t, ratios, label=label)
+        ax_q.plot(t, q / q[0], label=label)
+        ax_q.axvline(rayleigh, color=ax_q.lines[-1].get_color(), ls=":", lw=0.8)
+    ax_shape.axhline(1.1, color="grey", ls="--", lw=0.8)
+    ax_shape.set(xlabel="t [s]", ylabel="trimmed caliper ratio", title="block to ball")
+    ax_q.set(xlabel="t [s]", ylabel="quadrupole / start", title="n = 2 (dotted: Rayleigh's period)")
+    ax_shape.legend()
+    ax_q.legend()
     _save(fig, out / "droplet.png")
     return CaseResult(
-        "Droplet without gravity",
+        "Droplet oscillation (Rayleigh 1879)",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: the cube pulls itself into a ball (trimmed caliper "
-        "ratio below 1.1) at both resolutions",
+        f"{'PASS' if passed else 'FAIL'}: the block ends round, its n = 2 period within 10% of "
+        "Rayleigh's with a decaying amplitude, at both resolutions",
         "droplet.png",
         [
-            "| particles | support radius h | caliper ratio: start, least, end | period (n = 2) | "
-            "sigma_eff = rho R^3 omega^2 / 8 | verdict |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "| block (particles) | support radius h | caliper ratio: start -> end | period "
+            "(n = 2) | Rayleigh's | amplitude ratio per half period | sigma_eff = rho R^3 "
+            "omega^2 / 8 | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
-        "Known bias, documented rather than tuned: the cohesion force a = -kappa sum_j x_ij W_ij "
-        "grows as kappa / h^2, so at a fixed kappa the effective surface tension, and with it "
-        "the frequency, changes with the resolution; Becker & Teschner's kappa is a model "
-        "parameter, not a physical surface tension. The period is taken from the drop's "
-        "passes through the ball shape (trimmed caliper ratio: widths between the 1% and 99% "
-        "quantiles) and assumes the n = 2 mode dominates. Open issue: after the first "
-        "oscillation the deformation grows again instead of decaying, most at the finer "
-        "resolution, and a few outer particles drift off.",
+        "Water: sigma = 0.0728 N/m, nu = 1e-5 m^2/s, WCSPH at k = 2e4 Pa; surface tension of "
+        "Akinci et al. (2013), its cohesion scaled so that its surface energy on the lattice "
+        "is sigma (kapka.sph.surface_tension). The period is taken from the first opposite "
+        "extreme of the quadrupole moment to the next. sigma_eff is the surface tension that "
+        "the measured period implies: the curvature term, which no potential gives and the "
+        "calibration does not see, and the drop's thick surface layer (R / h = 4 at the "
+        "coarse resolution) make it several times sigma. Open in issue 11.",
     )
 
 

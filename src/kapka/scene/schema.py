@@ -18,6 +18,7 @@ import tomli_w
 from ..sph.boundary import BOUNDARIES
 from ..sph.setting import setting
 from ..sph.solvers import SOLVERS
+from ..sph.surface_tension import SURFACE_TENSIONS
 
 
 class SceneError(ValueError):
@@ -95,8 +96,13 @@ class Fluid:
     viscosity: float = setting(
         1.0e-3, "m^2/s", "kinematic viscosity nu (Morris et al. 1997 Laplacian)", low=0.0, high=1.5
     )
-    surface_tension: float = setting(
-        0.0, "m^3/s^2", "cohesion kappa (Becker & Teschner 2007)", low=0.0
+    surface_tension: float = setting(0.0, "N/m", "surface tension sigma (water: 0.0728)", low=0.0)
+    surface_tension_model: str = setting(
+        "akinci2013",
+        "",
+        "force law of the surface tension: "
+        + ", ".join(f"{name} ({m.title})" for name, m in SURFACE_TENSIONS.items()),
+        choices=tuple(SURFACE_TENSIONS),
     )
     particle_radius: float = setting(
         0.01, "m", "particle radius r; support radius h = 4 r", low=0.0, low_open=True

@@ -5,7 +5,7 @@ a_i = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij   (symmetric pressure
       + nu lap v_i                                   (Morris et al. 1997, kapka.sph.viscosity)
       - sum_j m_j Pi_ij grad W_ij                           (WCSPH: Monaghan 1992,
                                                            kapka.sph.artificial_viscosity)
-      - (kappa / m_i) sum_j m_j x_ij W_ij                  (Becker & Teschner 2007, Eq. 8)
+      + the surface tension's pair force                 (kapka.sph.surface_tension)
       + g + the boundary's pressure push and friction    (computed before, ``wall``).
 
 The pressure term is skipped (``with_pressure`` false) by the incompressible solvers, which
@@ -18,15 +18,16 @@ from numba import njit, prange
 from .artificial_viscosity import monaghan1992_pair
 from .kernels import kernel_grad_factor, kernel_w
 from .periodic import nearest_image
-from .surface_tension import becker_cohesion_pair
+from .surface_tension.akinci2013 import akinci_cohesion_pair
+from .surface_tension.becker2007 import becker_cohesion_pair
 from .viscosity import morris_pair
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count, a):
-    """Pressure (if ``with_pressure``), viscosity, cohesion, gravity and the wall's
+def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count, normal, a):
+    """Pressure (if ``with_pressure``), viscosity, surface tension, gravity and the wall's
     acceleration ``wall`` (n, 3; read where ``wall_count`` > 0) of every fluid particle,
-    into ``a``."""
+    into ``a``; ``normal`` holds Akinci's surface normals (read only under his model)."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     m = mat.mass
@@ -50,8 +51,15 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             r = np.sqrt(r2)
             g = kernel_grad_factor(r, inv_h, mat.sigma)
             s = -m_pressure * (pi_term + p[j] / (rho[j] * rho[j])) * g
-            if mat.surface_tension != 0.0:
-                s += becker_cohesion_pair(mat.surface_tension, 1.0, kernel_w(r, inv_h, mat.sigma))
+            if mat.becker_cohesion != 0.0:
+                s += becker_cohesion_pair(mat.becker_cohesion, 1.0, kernel_w(r, inv_h, mat.sigma))
+            if mat.akinci_cohesion != 0.0:
+                boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
+                s += boost * akinci_cohesion_pair(mat.akinci_cohesion, m, r, inv_h)
+                c = -boost * mat.akinci_cohesion * 0.09817477042468103  # pi / 32
+                a0 += c * (normal[i, 0] - normal[j, 0])
+                a1 += c * (normal[i, 1] - normal[j, 1])
+                a2 += c * (normal[i, 2] - normal[j, 2])
             vdx = (vi0 - v[j, 0]) * d0 + (vi1 - v[j, 1]) * d1 + (vi2 - v[j, 2]) * d2
             s += monaghan1992_pair(
                 mat.artificial_viscosity, vdx, r2, h2, m, 0.5 * (rho[i] + rho[j]), g

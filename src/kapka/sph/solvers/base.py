@@ -25,6 +25,7 @@ import numpy as np
 from ..fields import Field
 from ..forces import accelerations
 from ..material import Material
+from ..surface_tension.akinci2013 import surface_normals
 
 
 class Solver:
@@ -78,6 +79,9 @@ class Solver:
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
         sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, with_pressure, wall)
+        normal = self.buffer("normal", (sim.particle_count if mat.akinci_cohesion else 1, 3))
+        if mat.akinci_cohesion:
+            surface_normals(sim.x, sim.rho, sim.nbr, sim.count, mat, normal)
         accelerations(
             sim.x,
             sim.v,
@@ -89,6 +93,7 @@ class Solver:
             with_pressure,
             wall,
             sim.boundary.count,
+            normal,
             sim.a,
         )
 

@@ -1,0 +1,87 @@
+"""Surface tension of Akinci, Akinci & Teschner (2013), "Versatile surface tension and
+adhesion for SPH fluids", Eq. 1-5: cohesion plus curvature minimisation,
+
+    a_i = -gamma sum_j K_ij (m_j C(r_ij) x_ij / r_ij + (pi / 32) (n_i - n_j)),
+    C(r) = c(r / h) / h^3,  c(q) = (1 - q)^3 q^3 for 1/2 < q <= 1,
+                             2 (1 - q)^3 q^3 - 1/64 for 0 < q <= 1/2,
+    K_ij = 2 rho0 / (rho_i + rho_j),  n_i = h sum_j (m_j / rho_j) grad W_ij
+
+(the paper's 32 / pi of C is part of gamma here, hence the pi / 32 of the curvature term).
+Unlike Becker & Teschner's pull, C is negative below q = 0.32, a repulsion that keeps
+particles from gathering into clumps. gamma follows from sigma through the surface energy of
+the cohesion's pair potential U = -gamma m^2 Phi(r), Phi(r) = int_r^h C(s) ds
+(kapka.sph.surface_tension); the energy budget counts that potential. The curvature term
+derives from no potential and is not counted; without it the cohesion alone leaves a cube of
+12^3 particles stuck as a faceted lump (caliper ratio 1.15-1.2), with it the cube pulls round
+(1.03). Left out: the adhesion to walls.
+"""
+
+from numba import njit, prange
+
+from ..kernels import kernel_grad_factor
+from ..periodic import nearest_image
+
+title = "cohesion kernel of Akinci et al. 2013"
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _antiderivative(q):
+    """int_0^q (1 - t)^3 t^3 dt."""
+    q2 = q * q
+    q4 = q2 * q2
+    return q4 * (0.25 - 0.6 * q + 0.5 * q2 - q2 * q / 7.0)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def cohesion_shape(q):
+    """c(q) of the module docstring (0 beyond q = 1)."""
+    if q >= 1.0:
+        return 0.0
+    c = (1.0 - q) ** 3 * q**3
+    return c if q > 0.5 else 2.0 * c - 1.0 / 64.0
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def potential_shape(q):
+    """int_q^1 c(t) dt, so that Phi(r) = potential_shape(r / h) / h^2."""
+    if q >= 1.0:
+        return 0.0
+    outer = _antiderivative(1.0) - _antiderivative(max(q, 0.5))
+    if q >= 0.5:
+        return outer
+    return outer + 2.0 * (_antiderivative(0.5) - _antiderivative(q)) - (0.5 - q) / 64.0
+
+
+def pair_energy(r: float, mass: float, inv_h: float, sigma: float) -> float:
+    """U of one pair at distance r for gamma = 1 (J)."""
+    return -mass * mass * float(potential_shape(r * inv_h)) * inv_h * inv_h
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def akinci_cohesion_pair(gamma, mass_j, r, inv_h):
+    """Scalar s with the pair's contribution a_i += s * x_ij."""
+    if r <= 0.0:
+        return 0.0
+    return -gamma * mass_j * cohesion_shape(r * inv_h) * inv_h * inv_h * inv_h / r
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def surface_normals(x, rho, nbr, count, mat, out):
+    """n_i = h sum_j (m_j / rho_j) grad W_ij (Akinci et al. 2013, Eq. 3): zero inside the
+    fluid, about the outward unit normal at its surface."""
+    inv_h = 1.0 / mat.h
+    for i in prange(x.shape[0]):
+        n0 = 0.0
+        n1 = 0.0
+        n2 = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            g = mat.mass / rho[j] * kernel_grad_factor(r, inv_h, mat.sigma)
+            n0 += g * d0
+            n1 += g * d1
+            n2 += g * d2
+        out[i, 0] = mat.h * n0
+        out[i, 1] = mat.h * n1
+        out[i, 2] = mat.h * n2

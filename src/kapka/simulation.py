@@ -466,6 +466,8 @@ class Simulation:
         inside, order, start = self.fluid_search.sort(self.x)
         x = np.ascontiguousarray(self.x[inside][order])
         p = np.ascontiguousarray(self.p[inside][order])
+        rho = np.ascontiguousarray(self.rho[inside][order])
+        mat = self.material.with_gravity(self.gravity_at(self.time))
         c = self.scene.container
         values = np.empty(len(self.scene.probes))
         for k, probe in enumerate(self.scene.probes):
@@ -475,11 +477,10 @@ class Simulation:
             else:
                 points = probes.height_samples(probe.at, c.min[1], c.max[1], self.diameter / 4)
             nbr, count = self.fluid_search.neighbours(points, x, start)
-            weight = np.empty(len(points))
-            weighted = np.empty(len(points))
-            probes.kernel_sums(points, x, p, nbr, count, self.material, weight, weighted)
+            weight, weighted, head = (np.empty(len(points)) for _ in range(3))
+            probes.kernel_sums(points, x, p, rho, nbr, count, mat, weight, weighted, head)
             if probe.kind == "pressure":
-                values[k] = weighted[0] / weight[0] if weight[0] > 0 else 0.0
+                values[k] = (weighted[0] + head[0]) / weight[0] if weight[0] > 0 else 0.0
             else:
                 values[k] = probes.surface_height(points[:, 1].astype(float), weight)
         return values

@@ -1,10 +1,14 @@
 """Measuring probes: SPH-interpolated pressure at a point, free-surface height on a line.
 
-pressure: the Shepard-normalised interpolation p(x) = sum_j V_j p_j W(x - x_j) / sum_j V_j W
-(Koschier et al. 2019, Eq. 9 with Shepard's normalisation). At a wall only the fluid side of
-the kernel holds particles; the normalisation makes a probe placed on the wall surface read
-the pressure of the fluid against it (the *wall point rule*, as DualSPHysics' gauges). With no
-fluid within h the probe reads 0 (gauge pressure of air).
+pressure: the Shepard-normalised interpolation with the hydrostatic difference between the
+probe and each particle, p(x) = sum_j V_j (p_j + rho_j g . (x - x_j)) W(x - x_j) / sum_j V_j W
+(Adami, Hu & Adams 2012, Eq. 27, their wall pressure for walls at rest). At a wall only the
+fluid side of the kernel holds particles: the normalisation makes a probe placed on the wall
+surface read the pressure of the fluid against it (the *wall point rule*, as DualSPHysics'
+gauges), and the hydrostatic term adds the head between the probe and the fluid's particles,
+which sit half a spacing and more above the floor (without it a floor probe under a resting
+column read 2% short of rho0 g H at 40 layers). With no fluid within h the probe reads 0
+(gauge pressure of air).
 
 height: the fluid's colour c(x) = sum_j V_j W(x - x_j) (1 inside, 0 outside) sampled upwards
 along a vertical line every quarter particle spacing; the surface is the highest point where c
@@ -21,12 +25,14 @@ from .periodic import nearest_image
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def kernel_sums(xq, xs, values, nbr, count, mat, weight, weighted):
-    """weight_i = sum_j V W(xq_i - xs_j) and weighted_i = sum_j V values_j W(...)."""
+def kernel_sums(xq, xs, values, rho, nbr, count, mat, weight, weighted, head):
+    """weight_i = sum_j V W(xq_i - xs_j), weighted_i = sum_j V values_j W(...) and
+    head_i = sum_j V rho_j g . (xq_i - xs_j) W(...), g the gravity of ``mat``."""
     volume, inv_h = mat.mass / mat.rest_density, 1.0 / mat.h
     for i in prange(xq.shape[0]):
         w_sum = 0.0
         v_sum = 0.0
+        h_sum = 0.0
         for k in range(count[i]):
             j = nbr[i, k]
             d0, d1, d2 = nearest_image(
@@ -35,8 +41,10 @@ def kernel_sums(xq, xs, values, nbr, count, mat, weight, weighted):
             w = volume * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, mat.sigma)
             w_sum += w
             v_sum += w * values[j]
+            h_sum += w * rho[j] * (mat.gravity_x * d0 + mat.gravity_y * d1 + mat.gravity_z * d2)
         weight[i] = w_sum
         weighted[i] = v_sum
+        head[i] = h_sum
 
 
 def height_samples(at, lower: float, upper: float, step: float) -> np.ndarray:

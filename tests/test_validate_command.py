@@ -10,12 +10,13 @@ def test_quick_validation_writes_a_report_and_passes(tmp_path):
     lines = []
     results = run_validation(tmp_path, quick=True, log=lines.append)
     report = (tmp_path / "report.md").read_text()
-    for name in ("hydrostatic.png", "dam_break.png", "energy.png", "droplet.png"):
+    for name in ("hydrostatic.png", "dam_break.png", "energy.png", "poiseuille.png", "droplet.png"):
         assert (tmp_path / name).stat().st_size > 10_000
         assert f"]({name})" in report
     verdicts = {r.title: r for r in results}
     assert verdicts["Hydrostatic column"].passed  # DFSPH density error < tolerance + 0.05%
-    assert verdicts["2D dam break (Martin & Moyce 1952)"].passed  # front within 10%
+    assert verdicts["2D dam break (Martin & Moyce 1952)"].passed  # front, residual within 10%
+    assert verdicts["Poiseuille flow (Morris et al. 1997)"].passed  # profile within 2%
     energy = verdicts["Energy without viscosity"].table
     assert [row for row in energy if row.startswith("| WCSPH")]
     assert all(row.endswith("| pass |") for row in energy if row.startswith("| WCSPH"))

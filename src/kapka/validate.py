@@ -199,13 +199,14 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
 
 def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     """Martin & Moyce (1952), n^2 = 2: surge front Z(T) and residual column H(tau), every
-    solver at two resolutions. Pass: front within 10% for T in [0.5, 2.5] after the gate delay
-    (the unshifted error is reported too)."""
+    solver at three resolutions (two for --quick). Pass: front within 10% for T in [0.5, 2.5]
+    after the gate delay (the unshifted error is reported too) and the residual column within
+    10%."""
     plt = _plt()
     front_ref = reference_table("mm1952_n2eq2_a2.25in_front_table2.csv")
     height_ref = reference_table("mm1952_n2eq2_a2.25in_height_table6.csv")
     a = 0.05715
-    resolutions = (25, 50) if quick else (50, 100)
+    resolutions = (25, 50) if quick else (25, 50, 100)
     fig, (ax_front, ax_height) = plt.subplots(1, 2, figsize=(13, 4.8))
     ax_front.plot(front_ref[:, 0], front_ref[:, 1], "ks", label="Martin & Moyce 1952")
     ax_height.plot(height_ref[:, 0], height_ref[:, 1], "ks", label="Martin & Moyce 1952")
@@ -241,7 +242,7 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
                 np.abs(np.interp(height_ref[h_mask, 0], tau, heights) - height_ref[h_mask, 1])
                 / height_ref[h_mask, 1]
             )
-            ok = shifted.max() < 0.10 and not failure
+            ok = shifted.max() < 0.10 and h_err.max(initial=0.0) < 0.10 and not failure
             passed &= ok
             label = f"{solver.upper()} a/{n}"
             verdict = _verdict(ok, failure)
@@ -274,7 +275,8 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     return CaseResult(
         "2D dam break (Martin & Moyce 1952)",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: surge front within 10% for T in [0.5, 2.5]",
+        f"{'PASS' if passed else 'FAIL'}: surge front within 10% for T in [0.5, 2.5] and "
+        "residual column within 10%",
         "dam_break.png",
         [
             "| solver | resolution (particles) | front error (gate delay applied) | front error "
@@ -284,7 +286,11 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
         ],
         "Martin & Moyce released the column with a gate that took a finite time; like Lethe's "
         "validation of the same case, simulated times are shifted by T = 0.175. The residual "
-        "height is measured by a height probe at x = a/40 and reported, not asserted.",
+        "height is measured by a height probe at x = a/40. The walls take water's viscosity "
+        "(no slip at their surface); the fluid's 1e-4 m^2/s is a numerical viscosity. With the "
+        "walls at that 1e-4 as well, their boundary layer held the column at the back wall "
+        "(residual error 71% / 118% at a/50 / a/100 under WCSPH). The front leads the "
+        "experiment more the finer the particles (issue 11 asks for 5% at a/100).",
     )
 
 

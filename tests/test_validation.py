@@ -59,7 +59,7 @@ def test_dam_break_front_follows_martin_moyce_1952(solver):
     Martin & Moyce released the column by a gate that took a finite time, so their front
     lags any instantaneous release early on; as Lethe's validation of the same case does
     (examples/multiphysics/dam-break), the simulated times are shifted by T = 0.175. Without
-    the shift kapka's front leads the table by at most 14% (docs/manual.md, validation).
+    the shift kapka's front leads the table by up to 18% (docs/manual.md, validation).
     """
     scene = kapka.load_scene("dam_break_2d", {"simulation.solver": solver})
     a, g = scene.blocks[0].max[0], scene.gravity

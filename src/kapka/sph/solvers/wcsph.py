@@ -7,8 +7,8 @@ Two passes a step, both over the neighbour lists:
    (Tait, Becker & Teschner 2007 Eq. 7), clamped at zero so a free surface does not pull
    particles together;
 2. accelerations (kapka.sph.forces): the symmetric pressure gradient, the boundary's push and
-   friction, Monaghan 2005 viscosity, Monaghan 1992 artificial viscosity, Becker & Teschner
-   2007 cohesion and gravity;
+   friction, Morris et al. 1997 viscosity, Monaghan 1992 artificial viscosity, the surface
+   tension (kapka.sph.surface_tension) and gravity;
 
 then the acoustic CFL step and symplectic Euler. The stiffness k and the EOS are the fluid's
 (``fluid.stiffness``, ``fluid.eos``); the artificial viscosity's alpha is WCSPH's one setting

@@ -18,7 +18,7 @@ from numba import njit, prange
 from .artificial_viscosity import monaghan1992_pair
 from .kernels import kernel_grad_factor, kernel_w
 from .periodic import nearest_image
-from .surface_tension.akinci2013 import akinci_cohesion_pair
+from .surface_tension.akinci2013 import CURVATURE, akinci_cohesion_pair
 from .surface_tension.becker2007 import becker_cohesion_pair
 from .viscosity import morris_pair
 
@@ -56,7 +56,7 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             if mat.akinci_cohesion != 0.0:
                 boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
                 s += boost * akinci_cohesion_pair(mat.akinci_cohesion, m, r, inv_h)
-                c = -boost * mat.akinci_cohesion * 0.09817477042468103  # pi / 32
+                c = -boost * mat.akinci_cohesion * CURVATURE
                 a0 += c * (normal[i, 0] - normal[j, 0])
                 a1 += c * (normal[i, 1] - normal[j, 1])
                 a2 += c * (normal[i, 2] - normal[j, 2])

@@ -16,12 +16,15 @@ derives from no potential and is not counted; without it the cohesion alone leav
 (1.03). Left out: the adhesion to walls.
 """
 
+import math
+
 from numba import njit, prange
 
 from ..kernels import kernel_grad_factor
 from ..periodic import nearest_image
 
 title = "cohesion kernel of Akinci et al. 2013"
+CURVATURE = math.pi / 32  # the curvature term's share of gamma (the paper's 32 / pi is in it)
 
 
 @njit(cache=True, fastmath=True, inline="always")

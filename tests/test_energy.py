@@ -6,10 +6,9 @@ import pytest
 from helpers import assert_one_line_error, kapka_cli
 
 import kapka
-from kapka.sph.forces import accelerations
 from kapka.sph.material import Material
 from kapka.sph.solvers.wcsph import eos_energy, pressure_from_density
-from kapka.sph.surface_tension import SURFACE_TENSIONS, cohesion_energy
+from kapka.sph.surface_tension import SURFACE_TENSIONS, akinci2013
 
 # Martin & Moyce's dam break at a/25, no viscosity anywhere: the case that doubled its energy
 INVISCID = [
@@ -24,7 +23,7 @@ INVISCID = [
 def _material(exponent):
     return Material(
         mass=1.0, rest_density=1000.0, stiffness=2e5, exponent=exponent, viscosity=0.0,
-        artificial_viscosity=0.0, wall_viscosity=0.0, becker_cohesion=0.0, akinci_cohesion=0.0,
+        artificial_viscosity=0.0, wall_viscosity=0.0,
         gravity_x=0.0, gravity_y=0.0, gravity_z=0.0, h=0.1, sigma=1.0, dimension=3,
     )  # fmt: skip
 
@@ -39,6 +38,15 @@ def test_eos_energy_is_the_integral_of_p_over_rho_squared(exponent):
         assert eos_energy(np.array([rho]), mat) == pytest.approx(expected, rel=1e-6, abs=1e-12)
 
 
+def _cohesion_alone(model, x, rho, nbr, count, mat, strength, a):
+    """The model's pair force without Akinci's curvature term (which no potential gives)."""
+    if model == "akinci2013":
+        flat = np.zeros((x.shape[0], 3))
+        akinci2013.pair_forces(x, rho, nbr, count, mat, strength, flat, a)
+    else:
+        SURFACE_TENSIONS[model].accelerations(x, rho, nbr, count, mat, strength, None, a)
+
+
 @pytest.mark.parametrize("model", list(SURFACE_TENSIONS))
 def test_cohesion_force_is_minus_the_gradient_of_its_potential(model):
     overrides = {"fluid.viscosity": 0.0, "fluid.surface_tension_model": model, "gravity": 0.0}
@@ -47,19 +55,16 @@ def test_cohesion_force_is_minus_the_gradient_of_its_potential(model):
     rng = np.random.default_rng(1)
     sim.x += rng.normal(0, 0.1 * sim.diameter, sim.x.shape).astype(np.float32)
     sim.find_neighbours()
-    mat = sim.material
+    mat, strength = sim.material, sim.tension
+    assert strength > 0
     x = sim.x.astype(np.float64)
+    rho = np.full(sim.particle_count, mat.rest_density, np.float32)
 
     def energy(points):
-        return cohesion_energy(points, sim.nbr, sim.count, mat)
+        return sim.tension_model.energy(points, rho, sim.nbr, sim.count, mat, strength, None)
 
-    no_wall = np.zeros((sim.particle_count, 3))
-    a = np.zeros_like(sim.a)
-    rho = np.full(sim.particle_count, mat.rest_density, np.float32)
-    zero = np.zeros(sim.particle_count, np.float32)
-    flat = np.zeros((sim.particle_count, 3))  # no curvature term: the cohesion alone
-    accelerations(sim.x, 0 * sim.v, rho, zero, sim.nbr, sim.count, mat, False, no_wall,
-                  np.zeros(sim.particle_count, np.int32), flat, a)  # fmt: skip
+    a = np.zeros((sim.particle_count, 3))
+    _cohesion_alone(model, sim.x, rho, sim.nbr, sim.count, mat, strength, a)
     step = 1e-4 * sim.diameter
     for i in rng.choice(sim.particle_count, 5, replace=False):
         for axis in range(3):

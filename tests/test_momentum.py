@@ -9,12 +9,15 @@ import kapka
 from kapka.sph.forces import accelerations
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.wcsph import density_and_pressure
-from kapka.sph.surface_tension.akinci2013 import surface_normals
+from kapka.sph.surface_tension import SURFACE_TENSIONS
 
 
+@pytest.mark.parametrize("model", list(SURFACE_TENSIONS))
 @pytest.mark.parametrize("dimension", [2, 3])
-def test_pair_forces_sum_to_zero(dimension):
-    sim = kapka.Simulation(compressed_blob(dimension))
+def test_pair_forces_sum_to_zero(dimension, model):
+    scene = compressed_blob(dimension)
+    scene.fluid.surface_tension_model = model
+    sim = kapka.Simulation(scene)
     rng = np.random.default_rng(0)
     sim.x += rng.normal(0, 0.002, sim.x.shape).astype(np.float32) * (np.arange(3) < dimension)
     sim.v += rng.normal(0, 0.1, sim.v.shape).astype(np.float32) * (np.arange(3) < dimension)
@@ -26,10 +29,11 @@ def test_pair_forces_sum_to_zero(dimension):
     density_and_pressure(sim.x, sim.nbr, sim.count, no_wall, far, mat, sim.rho, sim.p)
     assert (sim.p > 0).mean() > 0.5
     wall = np.zeros((sim.particle_count, 3))
-    normal = np.empty((sim.particle_count, 3))  # Akinci's curvature term included
-    surface_normals(sim.x, sim.rho, sim.nbr, sim.count, mat, normal)
-    assert mat.akinci_cohesion > 0 and np.abs(normal).max() > 0.1
-    args = (sim.nbr, sim.count, mat, True, wall, far, normal, sim.a)
+    tension, work = np.empty((sim.particle_count, 3)), np.empty((sim.particle_count, 3))
+    st = (sim.nbr, sim.count, mat, sim.tension, work, tension)
+    sim.tension_model.accelerations(sim.x, sim.rho, *st)
+    assert sim.tension > 0 and np.abs(tension).max() > 0
+    args = (sim.nbr, sim.count, mat, True, wall, far, tension, sim.a)
     accelerations(sim.x, sim.v, sim.rho, sim.p, *args)
     total = np.abs(sim.a.astype(np.float64).sum(axis=0))
     scale = np.abs(sim.a.astype(np.float64)).sum(axis=0).max()

@@ -1,15 +1,16 @@
 """Surface tension in N/m (kapka.sph.surface_tension): each model's strength makes the energy
 per area of a free surface sigma, measured on periodic slabs of fluid."""
 
+import numpy as np
 import pytest
 
 import kapka
-from kapka.sph.surface_tension import SURFACE_TENSIONS, cohesion_energy
+from kapka.sph.surface_tension import SURFACE_TENSIONS
 
 
 def slab_energy(model, dimension, layers, sigma=0.5, diameter=0.02):
-    """The cohesion energy (J) of a slab ``layers`` particles thick, periodic along the other
-    axes, and the area of one of its two faces (m^2, per metre of depth in 2D)."""
+    """The surface tension's energy (J) of a slab ``layers`` particles thick, periodic along
+    the other axes, and the area of one of its two faces (m^2, per metre of depth in 2D)."""
     side = 10 * diameter
     lower, upper = [0.0] * dimension, [side, 1.0, side][:dimension]
     lower_block = [0.0, 0.3, 0.0][:dimension]
@@ -29,7 +30,9 @@ def slab_energy(model, dimension, layers, sigma=0.5, diameter=0.02):
     )
     sim = kapka.Simulation(scene)
     sim.find_neighbours()
-    return cohesion_energy(sim.x, sim.nbr, sim.count, sim.material), side ** (dimension - 1)
+    work = np.empty((sim.particle_count, 3))
+    args = (sim.nbr, sim.count, sim.material, sim.tension, work)
+    return sim.tension_model.energy(sim.x, sim.rho, *args), side ** (dimension - 1)
 
 
 @pytest.mark.parametrize("dimension", [2, 3])

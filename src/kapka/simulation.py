@@ -23,7 +23,7 @@ from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
 from .sph.periodic import inverse, periods, wrap_positions
 from .sph.solvers import SOLVERS
-from .sph.surface_tension import cohesion_energy, strength
+from .sph.surface_tension import SURFACE_TENSIONS
 from .sph.time_step import max_norms, stable_time_step
 from .sph.viscosity import lattice_normalization
 
@@ -147,8 +147,13 @@ class Simulation:
         diameter = 2.0 * f.particle_radius
         self.diameter = diameter
         volume = particle_volume(d, diameter, self.h)
-        model = f.surface_tension_model
-        cohesion = strength(model, f.surface_tension, d, diameter, self.h, f.rest_density * volume)
+        self.tension_model = SURFACE_TENSIONS[f.surface_tension_model]
+        strength = self.tension_model.strength
+        # the model's coefficient (kapka.sph.surface_tension), 0 without surface tension
+        self.tension = 0.0
+        if f.surface_tension > 0.0:
+            mass = f.rest_density * volume
+            self.tension = strength(f.surface_tension, d, diameter, self.h, mass, volume)
         self.lattice_neighbours = lattice_neighbours(d, diameter, self.h)
         self.gravity_vector = scene.gravity_vector
         c = scene.container
@@ -162,8 +167,6 @@ class Simulation:
             viscosity=f.viscosity * lattice_normalization(d, diameter, self.h),
             artificial_viscosity=0.0,  # set by a solver that uses it
             wall_viscosity=scene.walls.viscosity,
-            becker_cohesion=cohesion if model == "becker2007" else 0.0,
-            akinci_cohesion=cohesion if model == "akinci2013" else 0.0,
             gravity_x=self.gravity_vector[0],
             gravity_y=self.gravity_vector[1],
             gravity_z=self.gravity_vector[2],
@@ -361,15 +364,16 @@ class Simulation:
 
     def energy(self) -> float:
         """The fluid's energy (J): kinetic, gravitational under the full gravity (from the
-        container's floor), the solver's compression energy and the cohesion's potential
+        container's floor), the solver's compression energy and the surface tension's
         (kapka.sph.surface_tension), less the work gravity did along periodic axes."""
         mat = self.material
         total = mechanical_energy(self.x, self.v, mat.mass, self.head_gravity, self.floor)
         total -= self.body_work
         total += self.solver.internal_energy()
-        cohesive = mat.becker_cohesion != 0.0 or mat.akinci_cohesion != 0.0
-        if cohesive and self.count.shape[0] == self.particle_count:  # neighbours of these x
-            total += cohesion_energy(self.x, self.nbr, self.count, mat)
+        if self.tension and self.count.shape[0] == self.particle_count:  # neighbours of x
+            work = np.empty((self.particle_count, 3))
+            args = (self.nbr, self.count, mat, self.tension, work)
+            total += self.tension_model.energy(self.x, self.rho, *args)
         return total
 
     def energy_band(self) -> float:

@@ -5,8 +5,8 @@ a_i = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij   (symmetric pressure
       + nu lap v_i                                   (Morris et al. 1997, kapka.sph.viscosity)
       - sum_j m_j Pi_ij grad W_ij                           (WCSPH: Monaghan 1992,
                                                            kapka.sph.artificial_viscosity)
-      + the surface tension's pair force                 (kapka.sph.surface_tension)
-      + g + the boundary's pressure push and friction    (computed before, ``wall``).
+      + g + the boundary's pressure push and friction    (computed before, ``wall``)
+      + the surface tension          (computed before, ``tension``; kapka.sph.surface_tension).
 
 The pressure term is skipped (``with_pressure`` false) by the incompressible solvers, which
 use this for their non-pressure forces.
@@ -16,18 +16,16 @@ import numpy as np
 from numba import njit, prange
 
 from .artificial_viscosity import monaghan1992_pair
-from .kernels import kernel_grad_factor, kernel_w
+from .kernels import kernel_grad_factor
 from .periodic import nearest_image
-from .surface_tension.akinci2013 import CURVATURE, akinci_cohesion_pair
-from .surface_tension.becker2007 import becker_cohesion_pair
 from .viscosity import morris_pair
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count, normal, a):
-    """Pressure (if ``with_pressure``), viscosity, surface tension, gravity and the wall's
-    acceleration ``wall`` (n, 3; read where ``wall_count`` > 0) of every fluid particle,
-    into ``a``; ``normal`` holds Akinci's surface normals (read only under his model)."""
+def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count, tension, a):
+    """Pressure (if ``with_pressure``), viscosity, gravity, the wall's acceleration ``wall``
+    (n, 3; read where ``wall_count`` > 0) and the surface tension's ``tension`` (n, 3, or
+    (0, 3) without one) of every fluid particle, into ``a``."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     m = mat.mass
@@ -51,15 +49,6 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             r = np.sqrt(r2)
             g = kernel_grad_factor(r, inv_h, mat.sigma)
             s = -m_pressure * (pi_term + p[j] / (rho[j] * rho[j])) * g
-            if mat.becker_cohesion != 0.0:
-                s += becker_cohesion_pair(mat.becker_cohesion, 1.0, kernel_w(r, inv_h, mat.sigma))
-            if mat.akinci_cohesion != 0.0:
-                boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
-                s += boost * akinci_cohesion_pair(mat.akinci_cohesion, m, r, inv_h)
-                c = -boost * mat.akinci_cohesion * CURVATURE
-                a0 += c * (normal[i, 0] - normal[j, 0])
-                a1 += c * (normal[i, 1] - normal[j, 1])
-                a2 += c * (normal[i, 2] - normal[j, 2])
             vdx = (vi0 - v[j, 0]) * d0 + (vi1 - v[j, 1]) * d1 + (vi2 - v[j, 2]) * d2
             s += monaghan1992_pair(
                 mat.artificial_viscosity, vdx, r2, h2, m, 0.5 * (rho[i] + rho[j]), g
@@ -78,6 +67,10 @@ def accelerations(x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_count
             a0 += wall[i, 0]
             a1 += wall[i, 1]
             a2 += wall[i, 2]
+        if tension.shape[0] > 0:
+            a0 += tension[i, 0]
+            a1 += tension[i, 1]
+            a2 += tension[i, 2]
         a[i, 0] = a0
         a[i, 1] = a1
         a[i, 2] = a2

@@ -13,8 +13,6 @@ class Material(NamedTuple):
     viscosity: float  # nu times the Laplacian's lattice normalization (kapka.sph.viscosity)
     artificial_viscosity: float  # alpha c h of WCSPH's Monaghan 1992 term, 0 otherwise
     wall_viscosity: float
-    becker_cohesion: float  # kappa of kapka.sph.surface_tension.becker2007, else 0
-    akinci_cohesion: float  # gamma of kapka.sph.surface_tension.akinci2013, else 0
     gravity_x: float  # the gravity vector (m/s^2), z = 0 in 2D; three scalars because a
     gravity_y: float  # record holding a tuple cannot enter Numba's parallel loops
     gravity_z: float

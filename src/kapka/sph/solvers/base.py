@@ -25,7 +25,6 @@ import numpy as np
 from ..fields import Field
 from ..forces import accelerations
 from ..material import Material
-from ..surface_tension.akinci2013 import surface_normals
 
 
 class Solver:
@@ -75,13 +74,15 @@ class Solver:
 
     def accelerations(self, mat: Material, with_pressure: bool) -> None:
         """``sim.a``: the boundary's push (with the pressure, if asked) and friction, then the
-        fluid's pressure (if asked), viscosity, cohesion and gravity (kapka.sph.forces)."""
+        fluid's pressure (if asked), viscosity, gravity and surface tension (kapka.sph.forces)."""
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
         sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, with_pressure, wall)
-        normal = self.buffer("normal", (sim.particle_count if mat.akinci_cohesion else 1, 3))
-        if mat.akinci_cohesion:
-            surface_normals(sim.x, sim.rho, sim.nbr, sim.count, mat, normal)
+        tension = self.buffer("tension", (sim.particle_count if sim.tension else 0, 3))
+        if sim.tension:
+            work = self.buffer("tension_work", tension.shape)
+            args = (sim.nbr, sim.count, mat, sim.tension, work, tension)
+            sim.tension_model.accelerations(sim.x, sim.rho, *args)
         accelerations(
             sim.x,
             sim.v,
@@ -93,7 +94,7 @@ class Solver:
             with_pressure,
             wall,
             sim.boundary.count,
-            normal,
+            tension,
             sim.a,
         )
 

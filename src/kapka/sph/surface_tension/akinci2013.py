@@ -10,7 +10,7 @@ adhesion for SPH fluids", Eq. 1-5: cohesion plus curvature minimisation,
 Unlike Becker & Teschner's pull, C is negative below q = 0.32, a repulsion that keeps
 particles from gathering into clumps. gamma follows from sigma through the surface energy of
 the cohesion's pair potential U = -gamma m^2 Phi(r), Phi(r) = int_r^h C(s) ds
-(kapka.sph.surface_tension); the energy budget counts that potential. The curvature term
+(kapka.sph.surface_tension.lattice); the energy budget counts that potential. The curvature term
 derives from no potential and is not counted; without it the cohesion alone leaves a cube of
 12^3 particles stuck as a faceted lump (caliper ratio 1.15-1.2), with it the cube pulls round
 (1.03). Left out: the adhesion to walls.
@@ -22,6 +22,7 @@ from numba import njit, prange
 
 from ..kernels import kernel_grad_factor
 from ..periodic import nearest_image
+from .lattice import surface_energy_strength
 
 title = "cohesion kernel of Akinci et al. 2013"
 CURVATURE = math.pi / 32  # the curvature term's share of gamma (the paper's 32 / pi is in it)
@@ -60,12 +61,9 @@ def pair_energy(r: float, mass: float, inv_h: float, sigma: float) -> float:
     return -mass * mass * float(potential_shape(r * inv_h)) * inv_h * inv_h
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def akinci_cohesion_pair(gamma, mass_j, r, inv_h):
-    """Scalar s with the pair's contribution a_i += s * x_ij."""
-    if r <= 0.0:
-        return 0.0
-    return -gamma * mass_j * cohesion_shape(r * inv_h) * inv_h * inv_h * inv_h / r
+def strength(sigma, dimension, diameter, h, mass, volume):
+    """gamma whose lattice surface energy is sigma."""
+    return surface_energy_strength(pair_energy, sigma, dimension, diameter, h, mass)
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -88,3 +86,53 @@ def surface_normals(x, rho, nbr, count, mat, out):
         out[i, 0] = mat.h * n0
         out[i, 1] = mat.h * n1
         out[i, 2] = mat.h * n2
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def pair_forces(x, rho, nbr, count, mat, strength, normal, out):
+    """a_i of the module docstring (gamma = ``strength``) from the normals, into ``out``."""
+    inv_h = 1.0 / mat.h
+    cohesion = strength * mat.mass * inv_h * inv_h * inv_h
+    for i in prange(x.shape[0]):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
+            s = 0.0
+            if r > 0.0:
+                s = -boost * cohesion * cohesion_shape(r * inv_h) / r
+            c = -boost * strength * CURVATURE
+            a0 += s * d0 + c * (normal[i, 0] - normal[j, 0])
+            a1 += s * d1 + c * (normal[i, 1] - normal[j, 1])
+            a2 += s * d2 + c * (normal[i, 2] - normal[j, 2])
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2
+
+
+def accelerations(x, rho, nbr, count, mat, strength, work, out):
+    """Normals into ``work``, then the cohesion and curvature forces into ``out``."""
+    surface_normals(x, rho, nbr, count, mat, work)
+    pair_forces(x, rho, nbr, count, mat, strength, work, out)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def energy(x, rho, nbr, count, mat, strength, work):
+    """The cohesion's pair potential U = -gamma m^2 Phi(r) summed over the pairs (J)."""
+    inv_h = 1.0 / mat.h
+    total = 0.0
+    for i in prange(x.shape[0]):
+        own = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            if j != i:
+                d0, d1, d2 = nearest_image(
+                    x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
+                )
+                own += potential_shape((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5 * inv_h)
+        total += own
+    return -0.5 * strength * mat.mass * mat.mass * inv_h * inv_h * total

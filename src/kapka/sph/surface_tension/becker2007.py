@@ -6,15 +6,17 @@ for free surface flows", Eq. 8):
 Particles attract their neighbours; inside the fluid the pulls cancel, at the surface they add
 up to a force towards the fluid that rounds a free blob into a sphere. It is -grad of the pair
 potential U = -kappa m sum_{i<j} int_{r_ij}^h s W(s) ds (equal masses m), from which kappa
-follows from sigma (kapka.sph.surface_tension) and which the energy budget counts.
+follows from sigma (kapka.sph.surface_tension.lattice) and which the energy budget counts.
 
 Without a repulsion at short range the pull can gather particles into clumps: a drop at
 h = 4 r without viscosity breaks up into them within a second.
 """
 
-from numba import njit
+from numba import njit, prange
 
-from ..kernels import kernel_tail_moment
+from ..kernels import kernel_tail_moment, kernel_w
+from ..periodic import nearest_image
+from .lattice import surface_energy_strength
 
 title = "micro-scale cohesion, Becker & Teschner 2007"
 
@@ -24,7 +26,45 @@ def pair_energy(r: float, mass: float, inv_h: float, sigma: float) -> float:
     return -mass * float(kernel_tail_moment(r, inv_h, sigma))
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def becker_cohesion_pair(kappa, mass_ratio, w):
-    """Scalar s with the pair's contribution a_i += s * x_ij (mass_ratio = m_j / m_i)."""
-    return -kappa * mass_ratio * w
+def strength(sigma, dimension, diameter, h, mass, volume):
+    """kappa whose lattice surface energy is sigma."""
+    return surface_energy_strength(pair_energy, sigma, dimension, diameter, h, mass)
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def accelerations(x, rho, nbr, count, mat, strength, work, out):
+    """a_i of the module docstring (kappa = ``strength``; ``work`` unused) into ``out``."""
+    inv_h = 1.0 / mat.h
+    for i in prange(x.shape[0]):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            s = -strength * kernel_w(r, inv_h, mat.sigma)
+            a0 += s * d0
+            a1 += s * d1
+            a2 += s * d2
+        out[i, 0] = a0
+        out[i, 1] = a1
+        out[i, 2] = a2
+
+
+@njit(cache=True, parallel=True, fastmath=True)
+def energy(x, rho, nbr, count, mat, strength, work):
+    """The pair potential U summed over the pairs (J)."""
+    inv_h = 1.0 / mat.h
+    total = 0.0
+    for i in prange(x.shape[0]):
+        own = 0.0
+        for k in range(count[i]):
+            j = nbr[i, k]
+            if j != i:
+                d0, d1, d2 = nearest_image(
+                    x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
+                )
+                own += kernel_tail_moment((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5, inv_h, mat.sigma)
+        total += own
+    return -0.5 * strength * mat.mass * total

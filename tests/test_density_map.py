@@ -101,7 +101,7 @@ def test_a_lattice_at_rest_in_a_box_sits_at_rho0_at_its_edges_and_corners(dimens
     assert np.abs(excess).max() < 5e-4
 
 
-def test_particles_that_enter_a_solid_are_put_back_on_its_surface():
+def test_particles_closer_than_the_contact_are_stopped_at_it():
     scene = kapka.load_scene(
         "dam_break",
         {
@@ -110,15 +110,40 @@ def test_particles_that_enter_a_solid_are_put_back_on_its_surface():
         },
     )
     sim = kapka.Simulation(scene)
-    x = np.array([[0.52, 0.1, 0.3], [0.3, -0.01, 0.3], [0.2, 0.3, 1.2]], np.float32)
-    v = np.array([[1.0, 0.5, 0.0], [0.0, -2.0, 0.1], [0.0, 0.0, 3.0]], np.float32)
-    sim.boundary.keep_inside(x, v)
-    np.testing.assert_allclose(x[0], [0.5, 0.1, 0.3])  # the obstacle's nearest face
+    gap = sim.diameter / 4  # half a particle radius
+    x = np.array(
+        [
+            [0.52, 0.1, 0.3],
+            [0.3, -0.01, 0.3],
+            [0.2, 0.3, 1.2],
+            [0.3, gap / 2, 0.3],
+            [0.3, gap * 2, 0.3],
+        ],
+        np.float32,
+    )
+    v = np.array(
+        [[1.0, 0.5, 0.0], [0.0, -2.0, 0.1], [0.0, 0.0, 3.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]],
+        np.float32,
+    )
+    assert sim.boundary.keep_inside(x, v) == 4
+    np.testing.assert_allclose(x[0], [0.5 - gap, 0.1, 0.3], rtol=1e-6)  # the nearest face
     np.testing.assert_allclose(v[0], [0.0, 0.5, 0.0])  # no velocity into the obstacle
-    np.testing.assert_allclose(x[1], [0.3, 0.0, 0.3])  # back on the floor
+    np.testing.assert_allclose(x[1], [0.3, gap, 0.3], rtol=1e-6)  # at the contact, floor
     np.testing.assert_allclose(v[1], [0.0, 0.0, 0.1])
-    assert x[2, 2] == pytest.approx(scene.container.max[2])
+    assert x[2, 2] == pytest.approx(scene.container.max[2] - gap)
     assert v[2, 2] == 0.0
+    assert x[3, 1] == pytest.approx(gap) and v[3, 1] == 1.0  # moving away keeps its velocity
+    assert x[4, 1] == pytest.approx(2 * gap) and v[4, 1] == -1.0  # beyond the contact: free
+
+
+def test_no_particle_reaches_a_wall_in_a_splashing_dam_break():
+    """The thin films and jets that the walls' pressure does not hold (their density is
+    below rho0) are stopped by the contact: no particle ends a step inside a wall."""
+    sim = kapka.Simulation(kapka.load_scene("dam_break_2d", {"simulation.duration": 0.3}))
+    sim.run()
+    assert sim.stats.status == "completed" and sim.stats.particles_lost == 0
+    assert sim.stats.wall_contacts > 0  # the run up the far wall is stopped by it
+    assert sim.stats.wall_crossings == 0
 
 
 @pytest.mark.parametrize("dimension", [2, 3])

@@ -480,6 +480,11 @@ def _print_summary(scene, stats, output: Path, wall: float) -> None:
     ]
     if stats.wall_crossings:
         lines.append(f"  {stats.wall_crossings:,} times a particle ended a step inside a wall")
+    if stats.wall_contacts:
+        lines.append(
+            f"  {stats.wall_contacts:,} times the walls' contact stopped a particle their "
+            "pressure did not"
+        )
     if stats.particles_lost:
         lines.append(
             f"  warning: {stats.particles_lost} particles left the domain and were removed"

@@ -73,6 +73,7 @@ class RunStats:
     wall_time: float = 0.0
     particles_lost: int = 0
     wall_crossings: int = 0  # particle-steps a fluid particle ended inside a solid
+    wall_contacts: int = 0  # particle-steps the walls' contact stopped a particle
     max_density_error: float = 0.0  # largest (rho_i - rho0)/rho0 of any particle at any step
     max_mean_density_error: float = 0.0  # largest average compression over the steps
     phase_time: dict = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
@@ -264,7 +265,6 @@ class Simulation:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
         self.stats.wall_crossings += count_in_solids(self.x, *self._solids)
-        self.boundary.keep_inside(self.x, self.v)
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             lost = int((~inside).sum())
@@ -292,6 +292,7 @@ class Simulation:
         self.phase("neighbours", t0)
         mat = self.material.with_gravity(self.gravity_at(self.time))
         dt = self.solver.step(mat, max_dt)
+        self.stats.wall_contacts += self.boundary.keep_inside(self.x, self.v)
         if self.material.periodic:  # back through the opposite face; gravity's work along it
             wrap_positions(self.x, self.box_min, self.period)
             drive = np.where(self.period > 0, (mat.gravity_x, mat.gravity_y, mat.gravity_z), 0)

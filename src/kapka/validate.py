@@ -303,7 +303,8 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
     (full report) Kleefsman's 3D dam break against a box. Pass: the run completes (the energy
     budget never stops it), no particle is lost and the energy (kinetic, gravitational,
     compression, kapka.simulation) never rises above its start by more than the resolution's
-    band (the whole fluid one particle diameter higher)."""
+    band (the whole fluid one particle diameter higher), and no particle ends a step inside a
+    wall."""
     plt = _plt()
     a = 0.05715
     inviscid = {"fluid.viscosity": 0.0, "walls.viscosity": 0.0, "simulation.duration": 1.0}
@@ -336,12 +337,13 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
         stats, sim, failure = _run(scene, on_frame)
         e = np.array(energies) / energies[0]
         gained = e.max() > 1.0 + sim.energy_band() / energies[0]
-        ok = not (failure or stats.particles_lost or gained)
+        ok = not (failure or stats.particles_lost or gained or stats.wall_crossings)
         verdict = _verdict(ok, failure)
         passed &= ok
         rows.append(
             f"| {label} | {stats.particles:,} | {e.max():.3f} | {e[-1]:.3f} (t = {times[-1]:.2f} s)"
-            f" | {stats.particles_lost} | {stats.wall_crossings:,} | {verdict} |"
+            f" | {stats.particles_lost} | {stats.wall_crossings:,} | {stats.wall_contacts:,} |"
+            f" {verdict} |"
         )
         log(
             f"  energy {label}: largest {e.max():.3f}, last {e[-1]:.3f} of the start, "
@@ -354,18 +356,22 @@ def inviscid_energy(out: Path, quick: bool, log: Callable[[str], None]) -> CaseR
     return CaseResult(
         "Energy without viscosity",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: no gain of energy, no particle lost, run completes",
+        f"{'PASS' if passed else 'FAIL'}: no gain of energy, no particle lost or inside a wall, "
+        "run completes",
         "energy.png",
         [
             "| run | particles | largest E / E(0) | last E / E(0) | lost | wall crossings |"
-            " verdict |",
-            "| --- | --- | --- | --- | --- | --- | --- |",
+            " wall contacts | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
         "E counts kinetic, gravitational (from the floor) and WCSPH's compression energy. "
         "Without viscosity WCSPH's dissipation is its artificial viscosity "
         "(wcsph.artificial_viscosity = 0.02); without it the a/25 case doubled its energy in "
-        "0.6 s. Wall crossings: times a particle ended a step inside a wall and was put back.",
+        "0.6 s. Wall crossings: times a particle ended a step inside a wall; wall contacts: "
+        "times the walls' contact (half a particle radius off a wall) stopped a particle that "
+        "their pressure did not, a film or jet below the rest density (kapka.sph.boundary."
+        "koschier2017).",
     )
 
 

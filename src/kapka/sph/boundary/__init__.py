@@ -6,8 +6,8 @@ constants, with
 - ``x``: its particle positions (recorded for the viewers; none for a density map),
   ``find_neighbours(x)`` after every sort of the fluid particles, and ``count``: per fluid
   particle, how many of its wall neighbours act on it (0 far from every wall);
-- ``keep_inside(x, v)`` before every sort: puts back any fluid particle that entered a solid
-  (where the method needs it);
+- ``keep_inside(x, v)`` after every step: stops any fluid particle that came closer to a solid
+  than the method allows (where it needs to) and returns how many it stopped;
 - ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
 - ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
   incompressible solvers' pressure terms;

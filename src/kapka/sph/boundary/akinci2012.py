@@ -75,8 +75,9 @@ class Akinci2012:
         self.nbr, self.count = self.search.neighbours(x, self.x, self._start, queries)
         self.near = np.flatnonzero(self.count)
 
-    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> None:
+    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
         """Nothing to do: the boundary particles' pressure keeps the fluid out."""
+        return 0
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
         """out_i = sum_b V_b W_ib (float64), written where count_i > 0 only."""

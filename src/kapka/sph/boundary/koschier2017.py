@@ -25,8 +25,12 @@ together so that their psi adds up to the exact Psi (a corner is not counted twi
   walls.viscosity gamma N v_i / d_i, d_i the particle's distance from the real surface (at
   least half a diameter, a lattice's first row, which keeps the term bounded).
 
-A fluid particle that ends up inside a solid is put back on its surface and loses the velocity
-into it (as SPlisHSPlasH does for its maps), so no particle leaves through a wall.
+The pressure push stops the fluid, but not a lone splash particle: its density, its own share
+plus the wall's half-space, stays below rho0 even on the wall's surface, so its pressure is
+zero. A contact stops it instead: a fluid particle whose centre comes closer than half its
+radius to a solid (the fluid at rest keeps one radius) is put back at that distance and loses
+its velocity into the solid (an inelastic collision, as in Mueller et al. 2003, Sec. 6, and as
+SPlisHSPlasH puts back particles that entered its maps), so no particle reaches a wall.
 
 As with the boundary particles, a fluid particle on its lattice next to a flat wall would not
 sit at exactly the rest density (the lattice's discrete half-sum is not the continuous one):
@@ -64,6 +68,7 @@ class Koschier2017:
         volume = material.mass / material.rest_density
         self.fit = flat_wall_fit(d, diameter, self.h, volume)
         self.diameter = diameter
+        self.contact = 0.25 * diameter  # the contact's distance: half a particle radius
         offset = self.fit.offset
         c = scene.container
         self.container = (_xyz(c.min, -np.inf), _xyz(c.max, np.inf))
@@ -109,11 +114,10 @@ class Koschier2017:
         within_reach(x, self.box_lower, self.box_upper, self.h, self.count)
         self.near = np.flatnonzero(self.count)
 
-    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> None:
-        """Put particles that entered a solid back on its surface, without their velocity
-        into it."""
+    def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
+        """The contact of the module docstring; returns how many particles it stopped."""
         lower, upper = self.container
-        project_out(x, v, lower, upper, self.obstacles, self.dimension)
+        return project_out(x, v, lower, upper, self.obstacles, self.dimension, self.contact)
 
     def volume_sums(self, x: np.ndarray, out: np.ndarray) -> None:
         """out_i = gamma Psi(x_i) (float64), written where count_i > 0 only."""
@@ -414,24 +418,29 @@ def within_reach(x, lower, upper, h, count):
 
 
 @njit(cache=True, parallel=True)
-def project_out(x, v, lower, upper, obstacles, dimension):
-    """Move particles outside the container [lower, upper] onto its faces and particles
-    inside an obstacle onto its nearest face, dropping their velocity into the solid."""
+def project_out(x, v, lower, upper, obstacles, dimension, margin):
+    """Move particles closer than ``margin`` to the container's faces [lower, upper] or inside
+    an obstacle grown by ``margin`` to that distance from the face (the nearest one of an
+    obstacle), dropping their velocity into the solid; returns how many it moved."""
+    moved = 0
     for i in prange(x.shape[0]):
+        hit = 0
         for a in range(dimension):
-            if x[i, a] < lower[a]:
-                x[i, a] = lower[a]
+            if x[i, a] < lower[a] + margin:
+                x[i, a] = lower[a] + margin
                 v[i, a] = max(v[i, a], 0.0)
-            elif x[i, a] > upper[a]:
-                x[i, a] = upper[a]
+                hit = 1
+            elif x[i, a] > upper[a] - margin:
+                x[i, a] = upper[a] - margin
                 v[i, a] = min(v[i, a], 0.0)
+                hit = 1
         for k in range(obstacles.shape[0]):
             depth = np.inf
             axis = -1
             side = 0.0
             for a in range(dimension):
-                below = x[i, a] - obstacles[k, 0, a]
-                above = obstacles[k, 1, a] - x[i, a]
+                below = x[i, a] - (obstacles[k, 0, a] - margin)
+                above = obstacles[k, 1, a] + margin - x[i, a]
                 if below <= 0.0 or above <= 0.0:
                     axis = -1
                     break
@@ -440,8 +449,11 @@ def project_out(x, v, lower, upper, obstacles, dimension):
                 if above < depth:
                     depth, axis, side = above, a, 1.0
             if axis >= 0:
-                x[i, axis] = obstacles[k, 0 if side < 0.0 else 1, axis]
+                x[i, axis] = obstacles[k, 0 if side < 0.0 else 1, axis] + side * margin
                 v[i, axis] = side * max(side * v[i, axis], 0.0)
+                hit = 1
+        moved += hit
+    return moved
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -99,11 +99,9 @@ def test_a_run_that_gains_energy_stops_with_one_line(tmp_path):
         assert rec.status == "failed" and rec.frame_count > 5
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11: DFSPH's unmirrored wall push at a/50")
 def test_inviscid_dfsph_dam_break_survives_its_start():
-    # the wall's push with the particle's own kappa alone pulls a particle next to a wall
-    # under uniform pressure into it; without viscosity the disorder this makes at the floor
-    # and the back wall throws particles at 80 m/s by step 9
+    # the first steps shrink and grow back; with the warm start's kappa carried unscaled into
+    # the longer steps this threw particles at 80 m/s by step 9 (kapka.sph.solvers.dfsph)
     scene = kapka.load_scene(
         "dam_break_2d",
         {"fluid.viscosity": 0.0, "walls.viscosity": 0.0, "simulation.solver": "dfsph"},

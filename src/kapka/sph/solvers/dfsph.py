@@ -16,7 +16,11 @@ Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whos
 correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b kappa_i grad W_ib),
 stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``). kappa is
 kept non-negative (a projected Jacobi iteration, so that a free surface never pulls), and each
-solver's kappa of the last step warm-starts the next (2017, Sec. 4.3), except at the free
+solver's kappa of the last step warm-starts the next (2017, Sec. 4.3), scaled by (dt_last /
+dt)^2 (the divergence solver's by dt_last / dt) as SPlisHSPlasH scales it: the part of kappa
+that removes a density error moves the particles by dt^2 kappa in one step, and carried
+unscaled into a step 1.5 times longer (the growth after a rejected step) it moved a resting
+column 2.25 times too far and threw it up by a fifth of its height; except at the free
 surface (rho below ``SURFACE`` rho0), where pressure carried into a new configuration threw the
 fluid running up the back wall of SPlisHSPlasH's dam break faster than it came (at 100k
 particles 200 steps and 0.004% density error with it, 184 steps, 20% less wall time and
@@ -115,6 +119,7 @@ class DFSPH(IncompressibleSolver):
         self.kappa_density = np.zeros(0, np.float32)
         self.kappa_divergence = np.zeros(0, np.float32)
         self.divergence_error = 0.0
+        self.solved_at = {True: 0.0, False: 0.0}  # the step each solver's kappa was made for
         self._dt_limit: float | None = None  # step cap while recovering from a rejection
 
     def start_from(self, pressure: np.ndarray) -> None:
@@ -140,6 +145,7 @@ class DFSPH(IncompressibleSolver):
             dt = min(dt, self._dt_limit)
         max_step = sim.scene.simulation.max_time_step
         v_start, kappa_start = sim.v.copy(), self.kappa_density.copy()
+        solved_at = self.solved_at[True]
         while True:
             sim.v += dt * sim.a
             density_iterations = self.solve_density(sim.v, dt)
@@ -148,6 +154,7 @@ class DFSPH(IncompressibleSolver):
                 break
             sim.v[:] = v_start
             self.kappa_density[:] = kappa_start
+            self.solved_at[True] = solved_at
             dt *= 0.5
         if not converged or self._dt_limit is not None:
             limit = GROWTH * dt
@@ -183,6 +190,9 @@ class DFSPH(IncompressibleSolver):
         if not density:
             kappa_total[sim.count < fewest] = 0.0
         kappa_total[self.rho_ratio < SURFACE] = 0.0  # no pressure carried at the surface
+        if self.solved_at[density] > 0.0:  # kappa for this step's length (module docstring)
+            kappa_total *= (self.solved_at[density] / dt) ** (2 if density else 1)
+        self.solved_at[density] = dt
         if kappa_total.any():  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)
         step = self.buffer("kappa_step", (n,), np.float32)

@@ -1,7 +1,8 @@
 """Surface tension (``fluid.surface_tension`` = sigma, N/m): one module per model, each with
 
 - ``title``: the paper;
-- ``strength(sigma, dimension, diameter, h, mass)``: the model's own coefficient for sigma;
+- ``strength(sigma, dimension, diameter, h, mass, volume)``: the model's own coefficient for
+  sigma (particle mass and volume);
 - ``accelerations(x, rho, nbr, count, mat, strength, work, out)``: the acceleration of every
   fluid particle into ``out`` (n, 3), ``work`` (n, 3) being scratch; the solvers add it to
   their non-pressure forces (kapka.sph.forces);

@@ -56,9 +56,10 @@ def potential_shape(q):
     return outer + 2.0 * (_antiderivative(0.5) - _antiderivative(q)) - (0.5 - q) / 64.0
 
 
-def pair_energy(r: float, mass: float, inv_h: float, sigma: float) -> float:
+@njit(cache=True, fastmath=True, inline="always")
+def pair_energy(r, mass, inv_h, sigma):
     """U of one pair at distance r for gamma = 1 (J)."""
-    return -mass * mass * float(potential_shape(r * inv_h)) * inv_h * inv_h
+    return -mass * mass * potential_shape(r * inv_h) * inv_h * inv_h
 
 
 def strength(sigma, dimension, diameter, h, mass, volume):
@@ -133,6 +134,7 @@ def energy(x, rho, nbr, count, mat, strength, work):
                 d0, d1, d2 = nearest_image(
                     x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
                 )
-                own += potential_shape((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5 * inv_h)
+                r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+                own += pair_energy(r, mat.mass, inv_h, mat.sigma)
         total += own
-    return -0.5 * strength * mat.mass * mat.mass * inv_h * inv_h * total
+    return 0.5 * strength * total

@@ -21,9 +21,10 @@ from .lattice import surface_energy_strength
 title = "micro-scale cohesion, Becker & Teschner 2007"
 
 
-def pair_energy(r: float, mass: float, inv_h: float, sigma: float) -> float:
+@njit(cache=True, fastmath=True, inline="always")
+def pair_energy(r, mass, inv_h, sigma):
     """U of one pair at distance r for kappa = 1 (J)."""
-    return -mass * float(kernel_tail_moment(r, inv_h, sigma))
+    return -mass * kernel_tail_moment(r, inv_h, sigma)
 
 
 def strength(sigma, dimension, diameter, h, mass, volume):
@@ -65,6 +66,7 @@ def energy(x, rho, nbr, count, mat, strength, work):
                 d0, d1, d2 = nearest_image(
                     x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
                 )
-                own += kernel_tail_moment((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5, inv_h, mat.sigma)
+                r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+                own += pair_energy(r, mat.mass, inv_h, mat.sigma)
         total += own
-    return -0.5 * strength * mat.mass * total
+    return 0.5 * strength * total

@@ -23,6 +23,6 @@ def surface_energy_strength(pair_energy, sigma, dimension, diameter, h, mass) ->
     above, below = grids[0].ravel(), grids[1].ravel()
     across = np.sqrt((above + below) ** 2 + sum(g.ravel() ** 2 for g in grids[2:]))
     inv_h, sigma_kernel = 1.0 / h, kernel_constant(dimension, h)
-    energy = sum(pair_energy(float(r), mass, inv_h, sigma_kernel) for r in across if r < h)
+    energy = sum(float(pair_energy(float(r), mass, inv_h, sigma_kernel)) for r in across if r < h)
     per_area = -energy / (2.0 * diameter ** (dimension - 1))
     return sigma / per_area

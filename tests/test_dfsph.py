@@ -34,7 +34,7 @@ def test_pressure_correction_conserves_momentum():
     sim, args = prepared()
     kappa = np.random.default_rng(1).uniform(0, 10, sim.particle_count).astype(np.float32)
     v = np.zeros((sim.particle_count, 3), np.float32)
-    apply_kappa(v, *args, kappa, 1e-3)
+    apply_kappa(v, *args, sim.solver.wall_mirror, kappa, 1e-3)
     assert np.abs(v).max() > 0
     total = np.abs(v.astype(np.float64).sum(axis=0)).max()
     assert total < 1e-5 * np.abs(v).sum(axis=0).max()
@@ -49,10 +49,65 @@ def test_alpha_is_the_response_of_a_particles_density_to_its_own_kappa():
         kappa = np.zeros(n, np.float32)
         kappa[i] = 50.0
         v = np.zeros((n, 3), np.float32)
-        apply_kappa(v, *args, kappa, dt)
+        apply_kappa(v, *args, sim.solver.wall_mirror, kappa, dt)
         out = np.empty(n, np.float32)
         velocity_divergence(v, *args, out)
         np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-4)
+
+
+def column_on_the_floor(radius=0.01):
+    """The resting 2D column of ``kapka validate``, its first densities and factors."""
+    scene = kapka.load_scene(
+        "hydrostatic", {"simulation.solver": "dfsph", "fluid.particle_radius": radius}
+    )
+    sim = kapka.Simulation(scene)
+    sim.compute_initial_density()
+    sim.solver.prepare()
+    return sim
+
+
+def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
+    """Next to a wall the push is mirrored (2 kappa_i, kapka.sph.solvers.pressure_terms), and
+    alpha is still what a kappa at i alone does to i's predicted density."""
+    sim = column_on_the_floor()
+    assert sim.solver.wall_mirror == 2.0
+    n, dt = sim.particle_count, 1e-3
+    near = np.flatnonzero(sim.boundary.count[:n] > 0)
+    corner = near[np.argmin(sim.x[near, 0] + sim.x[near, 1])]
+    floor = near[np.argmin(np.abs(sim.x[near, 0] - 0.1) + sim.x[near, 1])]
+    for i in (corner, floor):
+        kappa = np.zeros(n, np.float32)
+        kappa[i] = 50.0
+        v = np.zeros((n, 3), np.float32)
+        apply_kappa(v, *sim.solver.kappa_terms, kappa, dt)
+        out = np.empty(n, np.float32)
+        velocity_divergence(v, *sim.solver.pair_terms, out)
+        np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-3)
+
+
+def test_a_column_released_from_its_hydrostatic_pressure_is_not_kicked_at_the_walls():
+    """Martin & Moyce's column without viscosity at a/100, started from rho0 g (H - y): the
+    first step moves nothing faster than 3 g dt (1.6 g dt measured). With the wall pushing
+    with the particle's own kappa alone (SPlisHSPlasH's walls) the layers on the floor and the
+    back wall were pushed into them (6.8 g dt), the corner particle at 0.2 m/s by the second
+    step, and the run failed its energy check at step 18."""
+    a = 0.05715
+    scene = kapka.load_scene(
+        "dam_break_2d",
+        {
+            "simulation.solver": "dfsph",
+            "fluid.viscosity": 0.0,
+            "walls.viscosity": 0.0,
+            "fluid.particle_radius": a / 200,
+        },
+    )
+    sim = kapka.Simulation(scene)
+    sim.compute_initial_density()
+    # it starts from the column's pressure, capped by the distance a to its free face
+    assert sim.p.max() > 0.9 * 1000 * 9.81 * a
+    dt = sim.step()
+    speed = np.linalg.norm(sim.v, axis=1)
+    assert speed.max() < 3 * 9.81 * dt
 
 
 def test_density_and_divergence_solvers_reach_their_tolerances():

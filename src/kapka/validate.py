@@ -92,7 +92,8 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     WCSPH passes when every bin below the top two particle layers is within 5% of rho0 g H
     (H: the settled surface, lowered by rho0 g H^2 / 2k by the linear EOS). A solver with a
     tolerance (DFSPH, IISPH) passes when its average density error stays below that tolerance
-    plus 0.05%; its pressure is shown, not asserted.
+    plus 0.05%; its pressure is shown, not asserted. Shown for every solver: the layer on the
+    floor and a pressure probe on the floor's centre against rho0 g H (issue 11 asks 2%).
     """
     plt = _plt()
     cases = [(dim, solver) for dim in (2, 3) for solver in SOLVERS]
@@ -100,7 +101,11 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     rows, passed = [], True
     radius = 0.01 if quick else 0.005
     for ax, (dim, solver) in zip(axes, cases, strict=True):
-        overrides = {"fluid.particle_radius": radius, "simulation.solver": solver}
+        overrides = {
+            "fluid.particle_radius": radius,
+            "simulation.solver": solver,
+            "probes": [{"kind": "pressure", "at": [0.1, 0.0], "name": "floor"}],
+        }
         if dim == 3:
             overrides.update(
                 {
@@ -108,6 +113,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                     "container.min": [0, 0, 0],
                     "container.max": [0.2, 0.5, 0.2],
                     "blocks": [{"min": [0, 0, 0], "max": [0.2, 0.4, 0.2]}],
+                    "probes": [{"kind": "pressure", "at": [0.1, 0.0, 0.1], "name": "floor"}],
                 }
             )
         scene = load_scene("hydrostatic", overrides)
@@ -117,7 +123,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         surface = fill * (1 - rho0 * g * fill / (2 * k)) if tolerance is None else fill
         bins = np.arange(0.0, fill + s, s)
         sums, heights = np.zeros(len(bins)), np.zeros(len(bins))
-        counts, errors = np.zeros(len(bins)), []
+        counts, errors, floor = np.zeros(len(bins)), [], []
         since = scene.simulation.duration - 1.0
 
         def on_frame(
@@ -128,6 +134,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
             heights=heights,
             counts=counts,
             errors=errors,
+            floor=floor,
             since=since,
         ):
             if frame.time >= since - 1e-9:
@@ -136,6 +143,7 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                 np.add.at(heights, which, frame.position[:, 1])
                 np.add.at(counts, which, 1)
                 errors.append(frame.density_error)
+                floor.append(frame.probes[0])
 
         t0 = time.perf_counter()
         stats, _, failure = _run(scene, on_frame)
@@ -150,6 +158,9 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
             if keep.any()
             else math.nan
         )
+        head = rho0 * g * surface
+        bottom = float(abs(profile[0] - exact[0]) / head) if keep.any() else math.nan
+        probe = float(np.mean(floor) / head - 1.0) if floor else math.nan
         density_error = float(np.mean(errors)) if errors else math.nan
         ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005
         ok &= not failure
@@ -157,11 +168,12 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         verdict = _verdict(ok, failure)
         rows.append(
             f"| {dim}D | {solver} | {stats.particles:,} | {100 * worst:.2f}% | "
-            f"{100 * density_error:.4f}% | {verdict} |"
+            f"{100 * bottom:.2f}% | {100 * probe:+.2f}% | {100 * density_error:.4f}% | {verdict} |"
         )
         log(
             f"  hydrostatic {dim}D {solver}: profile error {100 * worst:.2f}% of rho0 g H, "
-            f"density error {100 * density_error:.4f}% ({time.perf_counter() - t0:.0f} s)"
+            f"floor layer {100 * bottom:.2f}%, floor probe {100 * probe:+.2f}%, density error "
+            f"{100 * density_error:.4f}% ({time.perf_counter() - t0:.0f} s)"
         )
         ax.plot(exact, centres[keep], "k-", label="rho0 g (H - y)")
         ax.plot(profile, centres[keep], "o", ms=3, label="kapka")
@@ -177,9 +189,9 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "two layers; DFSPH and IISPH average density error below tolerance + 0.05%",
         "hydrostatic.png",
         [
-            "| case | solver | particles | max profile error (of rho0 g H) | average density "
-            "error | verdict |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "| case | solver | particles | max profile error (of rho0 g H) | floor layer | "
+            "floor probe against rho0 g H | average density error | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
@@ -187,10 +199,11 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Jacobi iteration stopped at 0.01% density error: not a converged field. IISPH's is "
         "its pressure Poisson equation's, within 5% of rho0 g H from the fourth layer up away "
         "from the side walls at this resolution; at 0.1% tolerance it is not converged on "
-        "finer columns (tests/test_iisph.py, the manual). Under both, the layer "
+        "finer columns (tests/test_iisph.py, the manual). Under IISPH the layer "
         "against the floor, pushed by the wall's term with the particle's own pressure "
-        "alone (density map or boundary particles alike), reads about twice its value: the "
-        "boundary's doing, not the solvers'.",
+        "alone (density map or boundary particles alike), reads about twice its value; "
+        "DFSPH's walls mirror the pressure with its hydrostatic head, as WCSPH's do. The "
+        "floor probe is the Shepard-normalised wall point rule of kapka.sph.probes.",
     )
 
 

@@ -34,7 +34,7 @@ def test_pressure_correction_conserves_momentum():
     sim, args = prepared()
     kappa = np.random.default_rng(1).uniform(0, 10, sim.particle_count).astype(np.float32)
     v = np.zeros((sim.particle_count, 3), np.float32)
-    apply_kappa(v, *args, sim.solver.wall_mirror, kappa, 1e-3)
+    apply_kappa(v, *args, kappa, 1e-3)
     assert np.abs(v).max() > 0
     total = np.abs(v.astype(np.float64).sum(axis=0)).max()
     assert total < 1e-5 * np.abs(v).sum(axis=0).max()
@@ -49,7 +49,7 @@ def test_alpha_is_the_response_of_a_particles_density_to_its_own_kappa():
         kappa = np.zeros(n, np.float32)
         kappa[i] = 50.0
         v = np.zeros((n, 3), np.float32)
-        apply_kappa(v, *args, sim.solver.wall_mirror, kappa, dt)
+        apply_kappa(v, *args, kappa, dt)
         out = np.empty(n, np.float32)
         velocity_divergence(v, *args, out)
         np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-4)
@@ -67,10 +67,9 @@ def column_on_the_floor(radius=0.01):
 
 
 def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
-    """Next to a wall the push is mirrored (2 kappa_i, kapka.sph.solvers.pressure_terms), and
-    alpha is still what a kappa at i alone does to i's predicted density."""
+    """At the floor and in a corner, where the wall's gradient enters alpha, alpha is still
+    what a kappa at i alone does to i's predicted density."""
     sim = column_on_the_floor()
-    assert sim.solver.wall_mirror == 2.0
     n, dt = sim.particle_count, 1e-3
     near = np.flatnonzero(sim.boundary.count[:n] > 0)
     corner = near[np.argmin(sim.x[near, 0] + sim.x[near, 1])]
@@ -79,18 +78,21 @@ def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
         kappa = np.zeros(n, np.float32)
         kappa[i] = 50.0
         v = np.zeros((n, 3), np.float32)
-        apply_kappa(v, *sim.solver.kappa_terms, kappa, dt)
+        apply_kappa(v, *sim.solver.pair_terms, kappa, dt)
         out = np.empty(n, np.float32)
         velocity_divergence(v, *sim.solver.pair_terms, out)
         np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-3)
 
 
+@pytest.mark.xfail(strict=True, reason="the walls push with the particle's own kappa (issue 11)")
 def test_a_column_released_from_its_hydrostatic_pressure_is_not_kicked_at_the_walls():
     """Martin & Moyce's column without viscosity at a/100, started from rho0 g (H - y): the
-    first step moves nothing faster than 3 g dt (1.6 g dt measured). With the wall pushing
-    with the particle's own kappa alone (SPlisHSPlasH's walls) the layers on the floor and the
-    back wall were pushed into them (6.8 g dt), the corner particle at 0.2 m/s by the second
-    step, and the run failed its energy check at step 18."""
+    first step should move nothing faster than 3 g dt. The walls push a particle with its
+    own kappa alone (SPlisHSPlasH's walls), half the push of the fluid on the other side: the
+    layers on the floor and the back wall are pushed into them (6.8 g dt), the corner
+    particle reaches 0.2 m/s by the second step, and the run fails its energy check at step
+    18. Mirrored walls with the hydrostatic head (WCSPH's) made it 1.6 g dt and the run
+    complete, but broke the Poiseuille channel (the manual, issue 11)."""
     a = 0.05715
     scene = kapka.load_scene(
         "dam_break_2d",

@@ -23,7 +23,7 @@ def test_diagonal_of_the_pressure_system_is_minus_dt2_rho0_over_rho2_alpha():
         kappa = np.empty(n, np.float32)
         pressure_over_density_squared(p, rho_ratio, rho0, kappa)
         acceleration = np.zeros((n, 3), np.float32)
-        apply_kappa(acceleration, *args, sim.solver.wall_mirror, kappa, 1.0)
+        apply_kappa(acceleration, *args, kappa, 1.0)
         divergence = np.empty(n, np.float32)
         velocity_divergence(acceleration, *args, divergence)
         a_ii = -(dt**2) * rho0 / ((rho_ratio[i] * rho0) ** 2 * alpha[i])

@@ -199,11 +199,11 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Jacobi iteration stopped at 0.01% density error: not a converged field. IISPH's is "
         "its pressure Poisson equation's, within 5% of rho0 g H from the fourth layer up away "
         "from the side walls at this resolution; at 0.1% tolerance it is not converged on "
-        "finer columns (tests/test_iisph.py, the manual). Under IISPH the layer "
+        "finer columns (tests/test_iisph.py, the manual). Under both, the layer "
         "against the floor, pushed by the wall's term with the particle's own pressure "
-        "alone (density map or boundary particles alike), reads about twice its value; "
-        "DFSPH's walls mirror the pressure with its hydrostatic head, as WCSPH's do. The "
-        "floor probe is the Shepard-normalised wall point rule of kapka.sph.probes.",
+        "alone (density map or boundary particles alike), reads about twice its value: the "
+        "boundary's doing, not the solvers'. The floor probe is the Shepard-normalised wall "
+        "point rule of kapka.sph.probes.",
     )
 
 

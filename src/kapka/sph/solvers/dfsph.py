@@ -13,7 +13,7 @@ WCSPH (2017, Algorithm 2, in SPlisHSPlasH's order):
 5. x += dt v*.
 
 Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whose velocity
-correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + 2 sum_b V_b kappa_i grad W_ib),
+correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b kappa_i grad W_ib),
 stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``). kappa is
 kept non-negative (a projected Jacobi iteration, so that a free surface never pulls), and each
 solver's kappa of the last step warm-starts the next (2017, Sec. 4.3), scaled by (dt_last /
@@ -26,16 +26,6 @@ fluid running up the back wall of SPlisHSPlasH's dam break faster than it came (
 particles 200 steps and 0.004% density error with it, 184 steps, 20% less wall time and
 0.014% without; SPlisHSPlasH keeps it only where the fluid compresses). The fluid's pressure is
 p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver).
-
-The walls mirror the fluid's pressure as WCSPH's walls do (kapka.sph.boundary), kappa_b = kappa_i
-plus the hydrostatic head g . (x_b - x_i), whose fixed push joins the non-pressure forces
-(``wall_head``). SPlisHSPlasH's walls push with kappa_i alone: next to a wall that is half the
-push of the fluid on the other side, so the first layer sank into the floor until its
-compression made up for it. Measured on the resting 2D column of ``kapka validate``
-(r = 2.5 mm): its floor layer read 70% above rho0 g (H - y) with kappa_i alone, 5% mirrored
-with the head; Martin & Moyce's dam break without viscosity at a/100 threw its corner particle
-into the corner at its first step (0.2 m/s in 1 ms) and failed the energy check at step 18,
-and now completes.
 
 When the density solver runs out of iterations the step is rejected and halved (pressure could
 not spread through the fluid within one step of this size); afterwards the step grows back by
@@ -122,8 +112,6 @@ class DFSPH(IncompressibleSolver):
         Field("divergence_iterations", "float64", 1, "", "divergence solver iterations per step"),
     )
     carried = ("kappa_density", "kappa_divergence")
-    wall_mirror = 2.0
-    wall_head = True
 
     def __init__(self, sim, settings: DFSPHSettings):
         super().__init__(sim, settings)
@@ -190,7 +178,7 @@ class DFSPH(IncompressibleSolver):
 
     def _solve(self, v, dt, kappa_total, density: bool) -> int:
         sim = self.sim
-        args, pushes = self.pair_terms, self.kappa_terms
+        args = self.pair_terms
         n = v.shape[0]
         if n == 0:
             return 0
@@ -206,7 +194,7 @@ class DFSPH(IncompressibleSolver):
             kappa_total *= (self.solved_at[density] / dt) ** (2 if density else 1)
         self.solved_at[density] = dt
         if kappa_total.any():  # warm start with the last step's pressure
-            apply_kappa(v, *pushes, kappa_total, dt)
+            apply_kappa(v, *args, kappa_total, dt)
         step = self.buffer("kappa_step", (n,), np.float32)
         s = self.settings
         tolerance = s.max_error if density else s.max_divergence_error
@@ -220,7 +208,7 @@ class DFSPH(IncompressibleSolver):
                 iterations >= s.max_iterations
             ):
                 break
-            apply_kappa(v, *pushes, step, dt)
+            apply_kappa(v, *args, step, dt)
             kappa_total += step
             iterations += 1
         if density:

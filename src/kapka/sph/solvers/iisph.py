@@ -127,7 +127,7 @@ class IISPH(IncompressibleSolver):
         while True:
             pressure_over_density_squared(p, rho_ratio, mat.rest_density, kappa)
             acceleration[:] = 0.0
-            apply_kappa(acceleration, *self.kappa_terms, kappa, 1.0)  # a^p = -(gradient of kappa)
+            apply_kappa(acceleration, *args, kappa, 1.0)  # a^p = -(gradient of kappa)
             velocity_divergence(acceleration, *args, divergence)
             compression = advected + dt * dt * divergence  # rho/rho0 - 1 with this pressure
             error = float(np.maximum(compression, 0.0).mean()) if n else 0.0

@@ -5,7 +5,6 @@ non-pressure forces, and time steps limited by the flow's speed alone (no speed 
 from __future__ import annotations
 
 import math
-from typing import ClassVar
 
 import numpy as np
 
@@ -17,11 +16,7 @@ from .pressure_terms import density_and_factor
 
 
 class IncompressibleSolver(Solver):
-    """Base of DFSPH and IISPH; their settings have ``max_error`` and ``max_iterations``.
-    ``wall_mirror`` is the wall's share m of the pressure push (kapka.sph.solvers.pressure_terms:
-    1 pushes with the particle's own pressure, 2 mirrors it)."""
-
-    wall_mirror: ClassVar[float] = 1.0
+    """Base of DFSPH and IISPH; their settings have ``max_error`` and ``max_iterations``."""
 
     def __init__(self, sim, settings):
         super().__init__(sim, settings)
@@ -96,7 +91,6 @@ class IncompressibleSolver(Solver):
             wall_grad_sum,
             sim.boundary.count,
             sim.material,
-            self.wall_mirror,
             self.rho_ratio,
             self.alpha,
             self.wall_grad,
@@ -104,13 +98,8 @@ class IncompressibleSolver(Solver):
         sim.rho[:] = self.rho_ratio * sim.material.rest_density
 
     @property
-    def kappa_terms(self) -> tuple:
-        """The arguments of apply_kappa after the field."""
-        return (*self.pair_terms, self.wall_mirror)
-
-    @property
     def pair_terms(self) -> tuple:
-        """The arguments of velocity_divergence after the field."""
+        """The arguments of velocity_divergence and apply_kappa after the field."""
         sim = self.sim
         return (
             sim.x,

@@ -7,11 +7,8 @@ neighbour lists (volumes V_j = m_j / rho0), each recomputing V_j grad W_ij from 
 - :func:`velocity_divergence`: D(rho/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij
   + v_i . sum_b V_b grad W_ib (Koschier et al. 2019, Eq. 20 with Akinci's boundary);
 - :func:`apply_kappa`: the symmetric pressure-like gradient
-  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + m kappa_i sum_b V_b grad W_ib)
-  (Bender & Koschier 2017, Eq. 11; Akinci et al. 2012, Eq. 10): with m = 1 the wall pushes
-  with the particle's own kappa (SPlisHSPlasH's choice), with m = 2 it mirrors it
-  (kappa_b = kappa_i, as kapka's WCSPH walls mirror the pressure). The solver's factor
-  alpha (:func:`density_and_factor`) is i's response to its own kappa for that m.
+  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + kappa_i sum_b V_b grad W_ib)
+  (Bender & Koschier 2017, Eq. 11; Akinci et al. 2012, Eq. 10).
 
 Recomputing beats storing the pair gradients: the positions of a neighbourhood sit in cache
 after the sort, while stored gradients (n x capacity x 3 floats, 77 MB at 100k particles) come
@@ -28,13 +25,11 @@ from ..periodic import nearest_image
 
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, mirror, rho_ratio, alpha, wall_grad
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
 ):  # fmt: skip
     """In one pass over the neighbours: rho_i / rho0 by summation, the DFSPH factor
-    alpha_i = 1 / ((G_i + w_i) . (G_i + m w_i) + sum_j |V_j grad W_ij|^2) with
-    G_i = sum_j V_j grad W_ij and the wall's w_i (Bender & Koschier 2017, Eq. 12 for m = 1;
-    m = ``mirror``, the wall's share of :func:`apply_kappa`; the first term kept >= 0) and the
-    boundary's w_i = sum_b V_b grad W_ib (wall_grad[i],
+    alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier 2017,
+    Eq. 12, walls in the first sum only) and the boundary's sum_b V_b grad W_ib (wall_grad[i],
     from ``wall_grad_sum``; the boundary's sums are read where ``wall_count`` > 0, zero
     elsewhere)."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
@@ -68,8 +63,7 @@ def density_and_factor(
         g0 += w0
         g1 += w1
         g2 += w2
-        push = (mirror - 1.0) * (g0 * w0 + g1 * w1 + g2 * w2)
-        denominator = max(g0 * g0 + g1 * g1 + g2 * g2 + push, 0.0) + squares
+        denominator = g0 * g0 + g1 * g1 + g2 * g2 + squares
         alpha[i] = 1.0 / denominator if denominator > 1e-9 else 0.0
 
 
@@ -96,17 +90,15 @@ def velocity_divergence(v, x, nbr, count, mat, wall_grad, out):
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def apply_kappa(v, x, nbr, count, mat, wall_grad, mirror, kappa, dt):
-    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + m kappa_i sum_b V_b grad W_ib),
-    m = ``mirror``."""
+def apply_kappa(v, x, nbr, count, mat, wall_grad, kappa, dt):
+    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i sum_b V_b grad W_ib)."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(v.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         ki = kappa[i]
-        wall = mirror * ki
-        a0 = wall * wall_grad[i, 0]
-        a1 = wall * wall_grad[i, 1]
-        a2 = wall * wall_grad[i, 2]
+        a0 = ki * wall_grad[i, 0]
+        a1 = ki * wall_grad[i, 1]
+        a2 = ki * wall_grad[i, 2]
         for k in range(count[i]):
             j = nbr[i, k]
             d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)

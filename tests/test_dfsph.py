@@ -40,48 +40,42 @@ def test_pressure_correction_conserves_momentum():
     assert total < 1e-5 * np.abs(v).sum(axis=0).max()
 
 
+def own_kappa_response(sim, i, kappa_i=50.0, dt=1e-3):
+    """(the change of i's predicted density from a kappa at i alone, -dt^2 kappa_i / alpha_i)."""
+    n, args = sim.particle_count, sim.solver.pair_terms
+    kappa = np.zeros(n, np.float32)
+    kappa[i] = kappa_i
+    v = np.zeros((n, 3), np.float32)
+    apply_kappa(v, *args, kappa, dt)
+    out = np.empty(n, np.float32)
+    velocity_divergence(v, *args, out)
+    return dt * out[i], -(dt**2) * kappa_i / sim.solver.alpha[i]
+
+
 def test_alpha_is_the_response_of_a_particles_density_to_its_own_kappa():
     """kappa at particle i alone changes i's predicted density by -dt^2 kappa_i / alpha_i
     (Bender & Koschier 2017, Eq. 12): what the Jacobi update divides by."""
-    sim, args = prepared()
-    n, dt = sim.particle_count, 1e-3
+    sim, _ = prepared()
+    n = sim.particle_count
     for i in (0, n // 3, n - 1):
-        kappa = np.zeros(n, np.float32)
-        kappa[i] = 50.0
-        v = np.zeros((n, 3), np.float32)
-        apply_kappa(v, *args, kappa, dt)
-        out = np.empty(n, np.float32)
-        velocity_divergence(v, *args, out)
-        np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-4)
+        np.testing.assert_allclose(*own_kappa_response(sim, i), rtol=1e-4)
 
 
-def column_on_the_floor(radius=0.01):
-    """The resting 2D column of ``kapka validate``, its first densities and factors."""
+def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
+    """At the floor and in a corner of the resting 2D column of ``kapka validate``, where the
+    wall's gradient enters alpha, alpha is still what a kappa at i alone does to i's
+    predicted density."""
     scene = kapka.load_scene(
-        "hydrostatic", {"simulation.solver": "dfsph", "fluid.particle_radius": radius}
+        "hydrostatic", {"simulation.solver": "dfsph", "fluid.particle_radius": 0.01}
     )
     sim = kapka.Simulation(scene)
     sim.compute_initial_density()
     sim.solver.prepare()
-    return sim
-
-
-def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
-    """At the floor and in a corner, where the wall's gradient enters alpha, alpha is still
-    what a kappa at i alone does to i's predicted density."""
-    sim = column_on_the_floor()
-    n, dt = sim.particle_count, 1e-3
-    near = np.flatnonzero(sim.boundary.count[:n] > 0)
+    near = np.flatnonzero(sim.boundary.count[: sim.particle_count] > 0)
     corner = near[np.argmin(sim.x[near, 0] + sim.x[near, 1])]
     floor = near[np.argmin(np.abs(sim.x[near, 0] - 0.1) + sim.x[near, 1])]
     for i in (corner, floor):
-        kappa = np.zeros(n, np.float32)
-        kappa[i] = 50.0
-        v = np.zeros((n, 3), np.float32)
-        apply_kappa(v, *sim.solver.pair_terms, kappa, dt)
-        out = np.empty(n, np.float32)
-        velocity_divergence(v, *sim.solver.pair_terms, out)
-        np.testing.assert_allclose(dt * out[i], -(dt**2) * 50.0 / sim.solver.alpha[i], rtol=1e-3)
+        np.testing.assert_allclose(*own_kappa_response(sim, i), rtol=1e-3)
 
 
 @pytest.mark.xfail(strict=True, reason="the walls push with the particle's own kappa (issue 11)")

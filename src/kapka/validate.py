@@ -101,10 +101,11 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     rows, passed = [], True
     radius = 0.01 if quick else 0.005
     for ax, (dim, solver) in zip(axes, cases, strict=True):
+        floor_centre = [0.1, 0.0, 0.1][:dim]
         overrides = {
             "fluid.particle_radius": radius,
             "simulation.solver": solver,
-            "probes": [{"kind": "pressure", "at": [0.1, 0.0], "name": "floor"}],
+            "probes": [{"kind": "pressure", "at": floor_centre, "name": "floor"}],
         }
         if dim == 3:
             overrides.update(
@@ -113,7 +114,6 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                     "container.min": [0, 0, 0],
                     "container.max": [0.2, 0.5, 0.2],
                     "blocks": [{"min": [0, 0, 0], "max": [0.2, 0.4, 0.2]}],
-                    "probes": [{"kind": "pressure", "at": [0.1, 0.0, 0.1], "name": "floor"}],
                 }
             )
         scene = load_scene("hydrostatic", overrides)
@@ -153,13 +153,10 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         keep &= centres < surface - 2 * s
         profile = sums[keep] / counts[keep]
         exact = rho0 * g * (surface - centres[keep])
-        worst = (
-            float(np.max(np.abs(profile - exact)) / (rho0 * g)) / surface
-            if keep.any()
-            else math.nan
-        )
         head = rho0 * g * surface
-        bottom = float(abs(profile[0] - exact[0]) / head) if keep.any() else math.nan
+        deviation = np.abs(profile - exact) / head  # bottom bin first
+        worst = float(deviation.max()) if keep.any() else math.nan
+        bottom = float(deviation[0]) if keep.any() else math.nan
         probe = float(np.mean(floor) / head - 1.0) if floor else math.nan
         density_error = float(np.mean(errors)) if errors else math.nan
         ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005

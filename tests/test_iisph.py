@@ -45,12 +45,71 @@ def test_pressure_solve_reaches_its_tolerance_on_a_compressed_block():
     assert sim.p.max() > 0 and sim.p.min() >= 0
 
 
+def resting_column(walls: str = "koschier2017"):
+    """The resting 2D column of ``kapka validate`` on its start lattice, gravity on, with the
+    wall sums of its first step."""
+    overrides = {"simulation.solver": "iisph", "walls.method": walls, "fluid.particle_radius": 0.01}
+    sim = kapka.Simulation(kapka.load_scene("hydrostatic", overrides))
+    sim.compute_initial_density()
+    sim.solver.prepare()
+    return sim
+
+
+def pressure_system(sim, p: np.ndarray, dt: float = 1e-3) -> np.ndarray:
+    """(A p)_i = dt^2 times the velocity divergence of IISPH's pressure acceleration."""
+    n, rho0 = sim.particle_count, sim.material.rest_density
+    kappa = np.empty(n, np.float32)
+    pressure_over_density_squared(p.astype(np.float32), sim.solver.rho_ratio, rho0, kappa)
+    acceleration = np.zeros((n, 3), np.float32)
+    apply_kappa(acceleration, *sim.solver.pair_terms, kappa, 1.0)
+    divergence = np.empty(n, np.float32)
+    velocity_divergence(acceleration, *sim.solver.pair_terms, divergence)
+    return dt**2 * divergence.astype(np.float64)
+
+
+def test_the_pressure_system_next_to_walls_is_symmetric():
+    """The mirrored walls count twice in the push and in the divergence alike, so that
+    p . A q = q . A p for the particles' volume-weighted pressures (kapka.sph.solvers.
+    pressure_terms); a mirror in the push alone would break it where walls are near."""
+    sim = resting_column()
+    rng = np.random.default_rng(1)
+    rho2 = (sim.solver.rho_ratio.astype(np.float64) * sim.material.rest_density) ** 2
+    a, b = rng.random(sim.particle_count) * rho2, rng.random(sim.particle_count) * rho2
+    left, right = (a / rho2) @ pressure_system(sim, b), (b / rho2) @ pressure_system(sim, a)
+    np.testing.assert_allclose(left, right, rtol=1e-5)
+    assert np.any(sim.boundary.count[: sim.particle_count] > 0)
+
+
+def test_a_resting_column_is_an_equilibrium_of_the_mirrored_walls():
+    """On the start lattice over boundary particles, p = rho0 g (H - y) pushed by IISPH's
+    pressure terms and the walls' hydrostatic head gives every layer, the floor's included,
+    the interior's upward acceleration. Pushed with its own pressure alone (Akinci et al.
+    2012), the floor layer is pulled down at about 20 g instead; over the density map the
+    floor reads 4% and the second layer 25% above the interior (the continuous wall reaches
+    one layer further than the lattice's)."""
+    sim = resting_column("akinci2012")
+    rho0, g = sim.material.rest_density, sim.scene.gravity
+    y = sim.x[:, 1].astype(np.float64)
+    p = rho0 * g * (y.max() + sim.diameter / 2 - y)
+    n = sim.particle_count
+    kappa = np.empty(n, np.float32)
+    pressure_over_density_squared(p.astype(np.float32), sim.solver.rho_ratio, rho0, kappa)
+    acceleration = np.zeros((n, 3), np.float32)
+    apply_kappa(acceleration, *sim.solver.pair_terms, kappa, 1.0)
+    sim.v[:] = 0.0
+    sim.solver.accelerations(sim.material, with_pressure=False)  # the head, and gravity
+    total = acceleration[:, 1] + sim.a[:, 1] + g
+    away = (sim.x[:, 0] > 3 * sim.diameter) & (sim.x[:, 0] < 0.2 - 3 * sim.diameter)
+    interior = away & (y > 3 * sim.diameter) & (y < 0.3)
+    floor = away & (y < sim.diameter)
+    np.testing.assert_allclose(total[floor], np.median(total[interior]), rtol=1e-3)
+    np.testing.assert_allclose(np.median(total[interior]), g, rtol=0.02)
+
+
 def layer_errors(radius: float, max_error: float, walls: str = "koschier2017") -> np.ndarray:
     """2D column 0.4 m deep at rest under IISPH: the time-averaged pressure of the particles
-    two spacings or more from the side walls, in layers one spacing tall from the fourth
-    layer above the floor up to two layers below the surface, minus rho0 g (H - y), over
-    rho0 g H. (Akinci's wall term pushes the layers next to a wall with their own pressure
-    alone: the floor layer reads 1.7 times its pressure, a boundary matter, not IISPH's.)"""
+    two spacings or more from the side walls, in layers one spacing tall from the floor up to
+    two layers below the surface, minus rho0 g (H - y), over rho0 g H."""
     overrides = {
         "simulation.solver": "iisph",
         "fluid.particle_radius": radius,
@@ -74,7 +133,7 @@ def layer_errors(radius: float, max_error: float, walls: str = "koschier2017") -
     interior = (x[:, 0] > 2 * s) & (x[:, 0] < width - 2 * s)
     y = x[:, 1]
     errors = []
-    for lower in np.arange(3 * s, fill - 2 * s, s):
+    for lower in np.arange(0.0, fill - 2 * s, s):
         inside = interior & (y >= lower) & (y < lower + s)
         exact = rho0 * g * (fill - y[inside].mean())
         errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
@@ -82,20 +141,22 @@ def layer_errors(radius: float, max_error: float, walls: str = "koschier2017") -
 
 
 def test_column_at_rest_has_the_hydrostatic_pressure():
-    """At the default tolerance (0.1%) and 40 layers: every layer within 5% of rho0 g H."""
+    """At the default tolerance (0.1%) and 40 layers: every layer within 3% of rho0 g H, the
+    floor's included (measured: 2.5% at the third layer, 1.4% at the floor; 70% at the floor
+    when the walls pushed with the particle's own pressure)."""
     errors = layer_errors(0.005, 1e-3)
-    assert errors.max() < 0.05, f"{100 * errors.max():.2f}%"
+    assert errors.max() < 0.03, f"{100 * errors.max():.2f}%"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("walls", ["akinci2012", "koschier2017"])
 def test_hydrostatic_pressure_converges_with_resolution(walls):
-    """20 and 40 layers at 0.01% tolerance: the mean layer error shrinks and every layer is
-    within 5% (measured: boundary particles 1.19% -> 0.67% mean, 2.8% -> 4.2% largest; the
-    density map 1.18% -> 0.73%, 2.4% -> 3.8%). The largest error does not shrink: at 40
-    layers one layer, the sixth from the floor, reads 4% off (not understood yet). At 0.1% the
-    pressure of 80 layers is not converged (see the manual), so the resolution study runs at
-    the tighter tolerance."""
+    """20 and 40 layers at 0.01% tolerance, the floor layer included: the mean layer error
+    shrinks and every layer is within 5% (measured: boundary particles 1.25% -> 0.62% mean,
+    2.3% -> 3.6% largest; the density map 0.53% -> 0.51%, 3.1% -> 4.6%). The largest error
+    does not shrink: near the floor alternate layers read up to 4.6% off at 40 layers (not
+    understood yet). At 0.1% the pressure of 80 layers is not converged (see the manual), so
+    the resolution study runs at the tighter tolerance."""
     coarse = layer_errors(0.01, 1e-4, walls)
     fine = layer_errors(0.005, 1e-4, walls)
     assert fine.mean() < coarse.mean()

@@ -192,15 +192,16 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
             *rows,
         ],
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
-        "DFSPH's pressure is rho0 times the solvers' kappa, Lagrange multipliers of a "
-        "Jacobi iteration stopped at 0.01% density error: not a converged field. IISPH's is "
-        "its pressure Poisson equation's, within 5% of rho0 g H from the fourth layer up away "
-        "from the side walls at this resolution; at 0.1% tolerance it is not converged on "
-        "finer columns (tests/test_iisph.py, the manual). Under both, the layer "
-        "against the floor, pushed by the wall's term with the particle's own pressure "
-        "alone (density map or boundary particles alike), reads about twice its value: the "
-        "boundary's doing, not the solvers'. The floor probe is the Shepard-normalised wall "
-        "point rule of kapka.sph.probes.",
+        "IISPH's pressure is its pressure Poisson equation's, its walls the fluid's mirror "
+        "image with WCSPH's hydrostatic head (kapka.sph.solvers.iisph): the floor layer is "
+        "right, and the 2D column is within about 2% at the 0.1% default tolerance; the 3D "
+        "column moves at that tolerance (within 1.4% at 0.03%, tests/test_iisph.py and the "
+        "manual). DFSPH's pressure is rho0 times the solvers' kappa, Lagrange multipliers of "
+        "a Jacobi iteration stopped at 0.01% density error, and its walls push with the "
+        "particle's own kappa (SPlisHSPlasH's walls): the floor layer, which that push cannot "
+        "hold up at its hydrostatic pressure, sinks towards the wall and reads about twice its "
+        "value, and the column rocks at up to 0.25 m/s (the manual, issue 11). The floor probe "
+        "is the Shepard-normalised wall point rule of kapka.sph.probes.",
     )
 
 

@@ -13,7 +13,11 @@ A solver declares, as class attributes:
   from the scene's ``[name]`` table, or None;
 - ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
-- ``carried``: names of its per-particle arrays that must follow the particles when sorted.
+- ``carried``: names of its per-particle arrays that must follow the particles when sorted;
+- ``wall_head``: true for a solver whose walls mirror the pressure with its hydrostatic head,
+  p_b = p_i + rho_i g . (x_b - x_i) as WCSPH's walls do (kapka.sph.boundary): the head is a
+  fixed push among its non-pressure forces (the walls' ``forces`` at p = 0), its pressure
+  solve doing the rest (IISPH).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ class Solver:
     frame_fields: ClassVar[tuple[Field, ...]] = ()
     particle_fields: ClassVar[tuple[Field, ...]] = ()
     carried: ClassVar[tuple[str, ...]] = ()
+    wall_head: ClassVar[bool] = False
 
     def __init__(self, sim, settings=None):
         self.sim = sim
@@ -77,7 +82,11 @@ class Solver:
         fluid's pressure (if asked), viscosity, gravity and surface tension (kapka.sph.forces)."""
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
-        sim.boundary.forces(sim.x, sim.v, sim.rho, sim.p, mat, with_pressure, wall)
+        pressure, push = sim.p, with_pressure
+        if self.wall_head and not with_pressure:  # the head alone (module docstring)
+            pressure, push = self.buffer("no_pressure", sim.p.shape, sim.p.dtype), True
+            pressure[:] = 0.0
+        sim.boundary.forces(sim.x, sim.v, sim.rho, pressure, mat, push, wall)
         tension = self.buffer("tension", (sim.particle_count if sim.tension else 0, 3))
         if sim.tension:
             work = self.buffer("tension_work", tension.shape)

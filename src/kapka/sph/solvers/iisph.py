@@ -9,10 +9,11 @@ Each step, in the paper's three procedures:
    rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij + v*_i . sum_b V_b
    grad W_ib);
 2. pressure solve: the pressure Poisson equation (A p)_i = 1 - rho*_i / rho0 with
-   (A p)_i = dt^2 (sum_j V_j (a^p_i - a^p_j) . grad W_ij + a^p_i . sum_b V_b grad W_ib) and the
-   pressure acceleration
+   (A p)_i = dt^2 (sum_j V_j (a^p_i - a^p_j) . grad W_ij + 2 a^p_i . sum_b V_b grad W_ib) and
+   the pressure acceleration
    a^p_i = -rho0 (sum_j V_j (p_i / rho_i^2 + p_j / rho_j^2) grad W_ij
-                  + sum_b V_b p_i / rho_i^2 grad W_ib)      (the walls by Akinci et al. 2012),
+                  + 2 sum_b V_b p_i / rho_i^2 grad W_ib) + h_i,
+   the walls mirroring the fluid (below),
    by relaxed Jacobi iterations p_i <- max(p_i + omega (s_i - (A p)_i) / a_ii, 0) with
    omega = 0.5 (Sec. 3.2) and the diagonal a_ii = -dt^2 rho0 / (rho_i^2 alpha_i), until the
    average predicted compression falls below ``iisph.max_error`` (at least two iterations, as
@@ -21,6 +22,19 @@ Each step, in the paper's three procedures:
 3. integration: v = v* + dt a^p, x += dt v.
 
 Unlike DFSPH's kappa, p is a pressure (Pa): the fluid's pressure field is the solution itself.
+
+The walls are the fluid's mirror image (kapka.sph.solvers.pressure_terms, m = 2): a wall
+takes the particle's pressure and its normal velocity reversed, and the hydrostatic head
+h_i of WCSPH's walls, p_b - p_i = rho_i g . (x_b - x_i), is a fixed push among the
+non-pressure forces (``wall_head``), so a resting column is an equilibrium of the discrete
+equations. The walls of Akinci et al. 2012 (m = 1: the wall pushes with p_i alone, as
+SPlisHSPlasH's do) cannot hold the first layer up by its pressure: at p = rho0 g (H - y) the
+fluid above pushes it down with twice what the wall pushes up, so it sinks towards the wall
+until the wall's gradient has grown enough, and its pressure reads what that compression
+needs. Measured on the resting columns of ``kapka validate`` (r = 5 mm): the floor layer
+69.9% (2D) and 67.7% (3D) above rho0 g (H - y) with the particle's own pressure, 0.6% and
+0.7% mirrored (3D at ``iisph.max_error`` = 0.03%; 9.5% at the 0.1% default, where the column
+moves at up to 9 cm/s); the profile within 2.0% and 1.4%.
 """
 
 from __future__ import annotations
@@ -84,6 +98,8 @@ class IISPH(IncompressibleSolver):
     Settings = IISPHSettings
     frame_fields = (Field("iterations", "float64", 1, "", "pressure solver iterations per step"),)
     carried = ("pressure",)
+    wall_mirror = 2.0
+    wall_head = True
 
     def __init__(self, sim, settings: IISPHSettings):
         super().__init__(sim, settings)

@@ -5,10 +5,18 @@ the boundary's sum_b V_b grad W_ib; every solver iteration then runs two sums ov
 neighbour lists (volumes V_j = m_j / rho0), each recomputing V_j grad W_ij from the positions:
 
 - :func:`velocity_divergence`: D(rho/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij
-  + v_i . sum_b V_b grad W_ib (Koschier et al. 2019, Eq. 20 with Akinci's boundary);
+  + m v_i . sum_b V_b grad W_ib (Koschier et al. 2019, Eq. 20 with Akinci's boundary);
 - :func:`apply_kappa`: the symmetric pressure-like gradient
-  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + kappa_i sum_b V_b grad W_ib)
+  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + m kappa_i sum_b V_b grad W_ib)
   (Bender & Koschier 2017, Eq. 11; Akinci et al. 2012, Eq. 10).
+
+m is the solver's ``wall_mirror`` (kapka.sph.solvers.incompressible), folded into the stored
+wall gradient m sum_b V_b grad W_ib. With m = 1 the wall pushes with the particle's own kappa
+(SPlisHSPlasH's walls, DFSPH). With m = 2 the wall is i's mirror image (mirror ghosts:
+Colagrossi & Landrini 2003, J. Comput. Phys. 191): its pressure is i's, kappa_b = kappa_i, and
+its normal velocity is i's reversed, so the wall counts twice in the push and in the
+divergence alike (IISPH). Either way the divergence is minus the transpose of the gradient,
+and the pressure system D G of the solvers stays symmetric.
 
 Recomputing beats storing the pair gradients: the positions of a neighbourhood sit in cache
 after the sort, while stored gradients (n x capacity x 3 floats, 77 MB at 100k particles) come
@@ -25,13 +33,14 @@ from ..periodic import nearest_image
 
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, mirror, rho_ratio, alpha, wall_grad
 ):  # fmt: skip
-    """In one pass over the neighbours: rho_i / rho0 by summation, the DFSPH factor
-    alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier 2017,
-    Eq. 12, walls in the first sum only) and the boundary's sum_b V_b grad W_ib (wall_grad[i],
-    from ``wall_grad_sum``; the boundary's sums are read where ``wall_count`` > 0, zero
-    elsewhere)."""
+    """In one pass over the neighbours: rho_i / rho0 by summation, the wall's gradient
+    w_i = m sum_b V_b grad W_ib of the pressure terms (wall_grad[i], m = ``mirror``, from
+    ``wall_grad_sum``; the boundary's sums are read where ``wall_count`` > 0, zero elsewhere)
+    and the DFSPH factor alpha_i = 1 / (|sum_j V_j grad W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2)
+    (Bender & Koschier 2017, Eq. 12, the wall in the first sum only): i's density response to
+    its own kappa."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(x.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
@@ -54,7 +63,9 @@ def density_and_factor(
         w1 = 0.0
         w2 = 0.0
         if wall_count[i] > 0:
-            w0, w1, w2 = wall_grad_sum[i, 0], wall_grad_sum[i, 1], wall_grad_sum[i, 2]
+            w0 = mirror * wall_grad_sum[i, 0]
+            w1 = mirror * wall_grad_sum[i, 1]
+            w2 = mirror * wall_grad_sum[i, 2]
             ratio += wall_sum[i]
         wall_grad[i, 0] = w0
         wall_grad[i, 1] = w1

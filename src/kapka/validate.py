@@ -196,12 +196,13 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "image with WCSPH's hydrostatic head (kapka.sph.solvers.iisph): the 2D column, its "
         "floor layer included, is within about 2% at the 0.1% default tolerance; the 3D column "
         "moves at that tolerance and reads up to 9.5% off at its floor (1.4% at "
-        "iisph.max_error = 3e-4, the manual). DFSPH's pressure is rho0 times the solvers' kappa, Lagrange multipliers of "
-        "a Jacobi iteration stopped at 0.01% density error, and its walls push with the "
-        "particle's own kappa (SPlisHSPlasH's walls): the floor layer, which that push cannot "
-        "hold up at its hydrostatic pressure, sinks towards the wall and reads about twice its "
-        "value, and the column rocks at up to 0.25 m/s (the manual, issue 11). The floor probe "
-        "is the Shepard-normalised wall point rule of kapka.sph.probes.",
+        "iisph.max_error = 3e-4, the manual). DFSPH's pressure is rho0 times the solvers' "
+        "kappa, Lagrange multipliers of a Jacobi iteration stopped at 0.01% density error, "
+        "and its walls push with the particle's own kappa (SPlisHSPlasH's walls): the floor "
+        "layer, which that push cannot hold up at its hydrostatic pressure, sinks towards the "
+        "wall and reads about twice its value, and the column rocks at up to 0.25 m/s (the "
+        "manual, issue 11). The floor probe is the Shepard-normalised wall point rule of "
+        "kapka.sph.probes.",
     )
 
 

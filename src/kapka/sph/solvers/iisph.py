@@ -6,7 +6,7 @@ Each step, in the paper's three procedures:
 1. predict advection: densities rho_i by summation and the factor alpha_i
    (kapka.sph.solvers.pressure_terms), the non-pressure forces, the
    CFL step and the advected velocity v*_i = v_i + dt a_i, whose predicted density is
-   rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij + v*_i . sum_b V_b
+   rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij + 2 v*_i . sum_b V_b
    grad W_ib);
 2. pressure solve: the pressure Poisson equation (A p)_i = 1 - rho*_i / rho0 with
    (A p)_i = dt^2 (sum_j V_j (a^p_i - a^p_j) . grad W_ij + 2 a^p_i . sum_b V_b grad W_ib) and

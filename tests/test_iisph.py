@@ -9,6 +9,23 @@ from kapka.sph.solvers.iisph import pressure_over_density_squared
 from kapka.sph.solvers.pressure_terms import apply_kappa, velocity_divergence
 
 
+def pressure_acceleration(sim, p: np.ndarray) -> np.ndarray:
+    """IISPH's pressure acceleration a^p of the pressure p (the walls' push included)."""
+    n, rho0 = sim.particle_count, sim.material.rest_density
+    kappa = np.empty(n, np.float32)
+    pressure_over_density_squared(p.astype(np.float32), sim.solver.rho_ratio, rho0, kappa)
+    acceleration = np.zeros((n, 3), np.float32)
+    apply_kappa(acceleration, *sim.solver.pair_terms, kappa, 1.0)
+    return acceleration
+
+
+def pressure_system(sim, p: np.ndarray, dt: float = 1e-3) -> np.ndarray:
+    """(A p)_i = dt^2 times the velocity divergence of IISPH's pressure acceleration."""
+    divergence = np.empty(sim.particle_count, np.float32)
+    velocity_divergence(pressure_acceleration(sim, p), *sim.solver.pair_terms, divergence)
+    return dt**2 * divergence.astype(np.float64)
+
+
 def test_diagonal_of_the_pressure_system_is_minus_dt2_rho0_over_rho2_alpha():
     """(A p)_i for a pressure at particle i alone equals a_ii p_i with the diagonal the
     solver divides by, a_ii = -dt^2 rho0 / (rho_i^2 alpha_i)."""
@@ -16,18 +33,12 @@ def test_diagonal_of_the_pressure_system_is_minus_dt2_rho0_over_rho2_alpha():
     sim.find_neighbours()
     n, dt, rho0 = sim.particle_count, 1e-3, sim.material.rest_density
     sim.solver.prepare()
-    rho_ratio, alpha, args = sim.solver.rho_ratio, sim.solver.alpha, sim.solver.pair_terms
+    rho_ratio, alpha = sim.solver.rho_ratio, sim.solver.alpha
     for i in (0, n // 2, n - 1):
         p = np.zeros(n, np.float32)
         p[i] = 1000.0
-        kappa = np.empty(n, np.float32)
-        pressure_over_density_squared(p, rho_ratio, rho0, kappa)
-        acceleration = np.zeros((n, 3), np.float32)
-        apply_kappa(acceleration, *args, kappa, 1.0)
-        divergence = np.empty(n, np.float32)
-        velocity_divergence(acceleration, *args, divergence)
         a_ii = -(dt**2) * rho0 / ((rho_ratio[i] * rho0) ** 2 * alpha[i])
-        np.testing.assert_allclose(dt**2 * divergence[i], a_ii * p[i], rtol=1e-4)
+        np.testing.assert_allclose(pressure_system(sim, p, dt)[i], a_ii * p[i], rtol=1e-4)
 
 
 def test_pressure_solve_reaches_its_tolerance_on_a_compressed_block():
@@ -55,18 +66,6 @@ def resting_column(walls: str = "koschier2017"):
     return sim
 
 
-def pressure_system(sim, p: np.ndarray, dt: float = 1e-3) -> np.ndarray:
-    """(A p)_i = dt^2 times the velocity divergence of IISPH's pressure acceleration."""
-    n, rho0 = sim.particle_count, sim.material.rest_density
-    kappa = np.empty(n, np.float32)
-    pressure_over_density_squared(p.astype(np.float32), sim.solver.rho_ratio, rho0, kappa)
-    acceleration = np.zeros((n, 3), np.float32)
-    apply_kappa(acceleration, *sim.solver.pair_terms, kappa, 1.0)
-    divergence = np.empty(n, np.float32)
-    velocity_divergence(acceleration, *sim.solver.pair_terms, divergence)
-    return dt**2 * divergence.astype(np.float64)
-
-
 def test_the_pressure_system_next_to_walls_is_symmetric():
     """The mirrored walls count twice in the push and in the divergence alike, so that
     p . A q = q . A p for the particles' volume-weighted pressures (kapka.sph.solvers.
@@ -91,11 +90,7 @@ def test_a_resting_column_is_an_equilibrium_of_the_mirrored_walls():
     rho0, g = sim.material.rest_density, sim.scene.gravity
     y = sim.x[:, 1].astype(np.float64)
     p = rho0 * g * (y.max() + sim.diameter / 2 - y)
-    n = sim.particle_count
-    kappa = np.empty(n, np.float32)
-    pressure_over_density_squared(p.astype(np.float32), sim.solver.rho_ratio, rho0, kappa)
-    acceleration = np.zeros((n, 3), np.float32)
-    apply_kappa(acceleration, *sim.solver.pair_terms, kappa, 1.0)
+    acceleration = pressure_acceleration(sim, p)
     sim.v[:] = 0.0
     sim.solver.accelerations(sim.material, with_pressure=False)  # the head, and gravity
     total = acceleration[:, 1] + sim.a[:, 1] + g

@@ -14,10 +14,11 @@ A solver declares, as class attributes:
 - ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
 - ``carried``: names of its per-particle arrays that must follow the particles when sorted;
-- ``wall_head``: true for a solver whose walls mirror the pressure with its hydrostatic head,
-  p_b = p_i + rho_i g . (x_b - x_i) as WCSPH's walls do (kapka.sph.boundary): the head is a
-  fixed push among its non-pressure forces (the walls' ``forces`` at p = 0), its pressure
-  solve doing the rest (IISPH).
+- ``mirrored_walls``: true for a solver whose walls mirror the pressure with its hydrostatic
+  head, p_b = p_i + rho_i g . (x_b - x_i) as WCSPH's walls do (kapka.sph.boundary), in a
+  pressure solve: the head is a fixed push among its non-pressure forces (the walls'
+  ``forces`` at p = 0), its pressure solve doing the rest (IISPH;
+  kapka.sph.solvers.pressure_terms).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ class Solver:
     frame_fields: ClassVar[tuple[Field, ...]] = ()
     particle_fields: ClassVar[tuple[Field, ...]] = ()
     carried: ClassVar[tuple[str, ...]] = ()
-    wall_head: ClassVar[bool] = False
+    mirrored_walls: ClassVar[bool] = False
 
     def __init__(self, sim, settings=None):
         self.sim = sim
@@ -83,7 +84,7 @@ class Solver:
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
         pressure, push = sim.p, with_pressure
-        if self.wall_head and not with_pressure:  # the head alone (module docstring)
+        if self.mirrored_walls and not with_pressure:  # the head alone (module docstring)
             pressure, push = self.buffer("no_pressure", sim.p.shape, sim.p.dtype), True
             pressure[:] = 0.0
         sim.boundary.forces(sim.x, sim.v, sim.rho, pressure, mat, push, wall)

@@ -26,7 +26,7 @@ Unlike DFSPH's kappa, p is a pressure (Pa): the fluid's pressure field is the so
 The walls are the fluid's mirror image (kapka.sph.solvers.pressure_terms, m = 2): a wall
 takes the particle's pressure and its normal velocity reversed, and the hydrostatic head
 h_i of WCSPH's walls, p_b - p_i = rho_i g . (x_b - x_i), is a fixed push among the
-non-pressure forces (``wall_head``), so a resting column is an equilibrium of the discrete
+non-pressure forces (``mirrored_walls``), so a resting column is an equilibrium of the discrete
 equations. The walls of Akinci et al. 2012 (m = 1: the wall pushes with p_i alone, as
 SPlisHSPlasH's do) cannot hold the first layer up by its pressure: at p = rho0 g (H - y) the
 fluid above pushes it down with twice what the wall pushes up, so it sinks towards the wall
@@ -98,8 +98,7 @@ class IISPH(IncompressibleSolver):
     Settings = IISPHSettings
     frame_fields = (Field("iterations", "float64", 1, "", "pressure solver iterations per step"),)
     carried = ("pressure",)
-    wall_mirror = 2.0
-    wall_head = True
+    mirrored_walls = True
 
     def __init__(self, sim, settings: IISPHSettings):
         super().__init__(sim, settings)

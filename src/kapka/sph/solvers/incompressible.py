@@ -5,7 +5,6 @@ non-pressure forces, and time steps limited by the flow's speed alone (no speed 
 from __future__ import annotations
 
 import math
-from typing import ClassVar
 
 import numpy as np
 
@@ -17,12 +16,7 @@ from .pressure_terms import density_and_factor
 
 
 class IncompressibleSolver(Solver):
-    """Base of DFSPH and IISPH; their settings have ``max_error`` and ``max_iterations``.
-    ``wall_mirror`` is how many times the wall's gradient enters the pressure terms
-    (kapka.sph.solvers.pressure_terms: 1 pushes with the particle's own pressure, 2 mirrors
-    it)."""
-
-    wall_mirror: ClassVar[float] = 1.0
+    """Base of DFSPH and IISPH; their settings have ``max_error`` and ``max_iterations``."""
 
     def __init__(self, sim, settings):
         super().__init__(sim, settings)
@@ -97,7 +91,7 @@ class IncompressibleSolver(Solver):
             wall_grad_sum,
             sim.boundary.count,
             sim.material,
-            self.wall_mirror,
+            2.0 if self.mirrored_walls else 1.0,  # kapka.sph.solvers.pressure_terms
             self.rho_ratio,
             self.alpha,
             self.wall_grad,

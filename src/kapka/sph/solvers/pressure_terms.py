@@ -10,13 +10,13 @@ neighbour lists (volumes V_j = m_j / rho0), each recomputing V_j grad W_ij from 
   v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + m kappa_i sum_b V_b grad W_ib)
   (Bender & Koschier 2017, Eq. 11; Akinci et al. 2012, Eq. 10).
 
-m is the solver's ``wall_mirror`` (kapka.sph.solvers.incompressible), folded into the stored
-wall gradient m sum_b V_b grad W_ib. With m = 1 the wall pushes with the particle's own kappa
-(SPlisHSPlasH's walls, DFSPH). With m = 2 the wall is i's mirror image (mirror ghosts:
-Colagrossi & Landrini 2003, J. Comput. Phys. 191): its pressure is i's, kappa_b = kappa_i, and
-its normal velocity is i's reversed, so the wall counts twice in the push and in the
-divergence alike (IISPH). Either way the divergence is minus the transpose of the gradient,
-and the pressure system D G of the solvers stays symmetric.
+m is 2 for a solver with ``mirrored_walls`` (kapka.sph.solvers.base), else 1, folded into
+the stored wall gradient m sum_b V_b grad W_ib. With m = 1 the wall pushes with the
+particle's own kappa (SPlisHSPlasH's walls, DFSPH). With m = 2 the wall is i's mirror image
+(mirror ghosts: Colagrossi & Landrini 2003, J. Comput. Phys. 191): its pressure is i's,
+kappa_b = kappa_i, and its normal velocity is i's reversed, so the wall counts twice in the
+push and in the divergence alike (IISPH). Either way the divergence is minus the transpose
+of the gradient, and the pressure system D G of the solvers stays symmetric.
 
 Recomputing beats storing the pair gradients: the positions of a neighbourhood sit in cache
 after the sort, while stored gradients (n x capacity x 3 floats, 77 MB at 100k particles) come

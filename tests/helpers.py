@@ -1,8 +1,10 @@
 """What several test modules share: running the command line, checking its errors, a
-compressed block of fluid for the solvers."""
+compressed block of fluid for the solvers, the pressure layers of a resting column."""
 
 import subprocess
 import sys
+
+import numpy as np
 
 import kapka
 
@@ -45,3 +47,40 @@ def compressed_blob(dimension, solver="wcsph"):
             "simulation.max_energy_gain": 0.05 if solver == "wcsph" else 10.0,
         },
     )
+
+
+def layer_errors(
+    solver: str, radius: float, max_error: float, walls: str = "koschier2017"
+) -> np.ndarray:
+    """2D column 0.4 m deep at rest under ``solver`` at its ``max_error``: the time-averaged
+    pressure of the particles two spacings or more from the side walls, in layers one spacing
+    tall from the floor up to two layers below the surface, minus rho0 g (H - y), over
+    rho0 g H."""
+    overrides = {
+        "simulation.solver": solver,
+        "fluid.particle_radius": radius,
+        f"{solver}.max_error": max_error,
+        "walls.method": walls,
+    }
+    scene = kapka.load_scene("hydrostatic", overrides)
+    rho0, g, fill, s = scene.fluid.rest_density, scene.gravity, 0.4, scene.spacing
+    samples = []
+    kapka.simulate(
+        scene,
+        on_frame=lambda f, _: (
+            samples.append((f.position, f.pressure))
+            if f.time >= scene.simulation.duration - 1.0
+            else None
+        ),
+    )
+    x = np.concatenate([a for a, _ in samples])
+    p = np.concatenate([b for _, b in samples]).astype(np.float64)
+    width = scene.blocks[0].max[0]
+    interior = (x[:, 0] > 2 * s) & (x[:, 0] < width - 2 * s)
+    y = x[:, 1]
+    errors = []
+    for lower in np.arange(0.0, fill - 2 * s, s):
+        inside = interior & (y >= lower) & (y < lower + s)
+        exact = rho0 * g * (fill - y[inside].mean())
+        errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
+    return np.array(errors)

@@ -108,6 +108,8 @@ def test_boundary_sums_point_into_the_wall_and_reach_only_near_it(method):
 
 @pytest.mark.parametrize("method", list(BOUNDARIES))
 def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding(method):
+    """The push of a pressure, friction against sliding; at p = 0, at rest and without
+    gravity (no hydrostatic head), nothing."""
     scene = resting_layer(3, method)
     scene.walls.viscosity = 0.01
     sim = kapka.Simulation(scene)
@@ -119,15 +121,15 @@ def test_wall_pushes_a_pressed_particle_off_and_friction_opposes_sliding(method)
     v = np.zeros((n, 3), np.float32)
     v[:, 0] = 0.5
     push = np.zeros((n, 3))
-    sim.boundary.forces(sim.x, v, rho, p, sim.material, True, push)
+    sim.boundary.forces(sim.x, v, rho, p, sim.material, push)
     assert (push[floor, 1] > 0).all()
     assert (push[floor, 0] < 0).all()  # friction against the sliding
     still = np.zeros((n, 3))
-    sim.boundary.forces(sim.x, np.zeros_like(v), rho, p, sim.material, True, still)
+    sim.boundary.forces(sim.x, np.zeros_like(v), rho, p, sim.material, still)
     np.testing.assert_allclose(still[floor, 0], 0.0, atol=1e-6 * np.abs(still).max())
     none = np.zeros((n, 3))
-    sim.boundary.forces(sim.x, np.zeros_like(v), rho, p, sim.material, False, none)
-    assert (none == 0).all()  # no pressure asked, no motion: nothing
+    sim.boundary.forces(sim.x, np.zeros_like(v), rho, np.zeros_like(p), sim.material, none)
+    assert (none == 0).all()
 
 
 def test_boundary_methods_are_chosen_by_the_scene():

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import compressed_blob
+from helpers import compressed_blob, layer_errors
 
 import kapka
 from kapka.sph.solvers.pressure_terms import apply_kappa, velocity_divergence
@@ -78,15 +78,13 @@ def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
         np.testing.assert_allclose(*own_kappa_response(sim, i), rtol=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="the walls push with the particle's own kappa (issue 11)")
 def test_a_column_released_from_its_hydrostatic_pressure_is_not_kicked_at_the_walls():
     """Martin & Moyce's column without viscosity at a/100, started from rho0 g (H - y): the
-    first step should move nothing faster than 3 g dt. The walls push a particle with its
-    own kappa alone (SPlisHSPlasH's walls), half the push of the fluid on the other side: the
-    layers on the floor and the back wall are pushed into them (6.8 g dt), the corner
-    particle reaches 0.2 m/s by the second step, and the run fails its energy check at step
-    18. Mirrored walls with the hydrostatic head (WCSPH's) made it 1.6 g dt and the run
-    complete, but broke the Poiseuille channel (the manual, issue 11)."""
+    first step moves nothing faster than 3 g dt (measured: 1.6 g dt). With the walls pushing
+    a particle with its own kappa alone (SPlisHSPlasH's walls), half the push of the fluid on
+    the other side, the layers on the floor and the back wall were pushed into them
+    (6.8 g dt), the corner particle reached 0.2 m/s by the second step, and the run failed
+    its energy check at step 18."""
     a = 0.05715
     scene = kapka.load_scene(
         "dam_break_2d",
@@ -119,3 +117,13 @@ def test_density_and_divergence_solvers_reach_their_tolerances():
     assert sim.solver.density_error <= settings.max_error
     assert 2 <= iterations < settings.max_iterations
     assert (sim.solver.kappa_density >= 0).all()
+
+
+def test_column_at_rest_has_the_hydrostatic_pressure():
+    """At the default tolerance (0.01%) and 40 layers: every layer within 2.5% of rho0 g H,
+    the floor's included (measured: 1.9% at the fourth layer, 0.6% at the floor). With the
+    walls pushing with the particle's own kappa the floor layer read 71% high; mirrored but
+    with the whole last kappa as the warm start, the column bounced and read 20% high
+    (kapka.sph.solvers.dfsph)."""
+    errors = layer_errors("dfsph", 0.005, 1e-4)
+    assert errors.max() < 0.025, f"{100 * errors.max():.2f}%"

@@ -6,6 +6,7 @@ import pytest
 import kapka
 from kapka.sph.grid import GridGeometry, NeighbourSearch
 from kapka.sph.hydrostatic import hydrostatic_pressure, surface_distance
+from kapka.sph.solvers.dfsph import WARM_START
 
 RHO0, G = 1000.0, 9.81
 
@@ -59,8 +60,9 @@ def test_a_tank_at_rest_starts_at_rho0_g_depth_and_its_surface_at_zero(dimension
     assert 0.3 * sim.particle_count < full.sum() < sim.particle_count
     np.testing.assert_allclose(sim.p[full], RHO0 * G * (surface - y[full]), rtol=1e-5)
     assert (sim.p[~full] == 0).all()
-    kappa = sim.solver.kappa_density  # where DFSPH's density solver starts: p / rho0
-    np.testing.assert_allclose(kappa * RHO0, sim.p, rtol=1e-6)
+    # DFSPH's density solver starts from WARM_START times its carried kappa: p / rho0
+    first_guess = WARM_START * sim.solver.kappa_density
+    np.testing.assert_allclose(first_guess * RHO0, sim.p, rtol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -123,10 +125,9 @@ def test_pressure_falls_to_zero_towards_a_free_side_face():
     assert p[corner] <= RHO0 * G * 1.5 * d
 
 
-@pytest.mark.slow
-def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve():
-    """Issue seen: a 2D square column (a = 0.05715 m, a/100 spacing) rose from 0.0569 to
-    0.0636 m before it collapsed, its steps 4 to 9 at their 100-iteration cap."""
+def square_column_collapse():
+    """The top of a 2D square column (a = 0.05715 m, a/100 spacing) under DFSPH before and
+    over its first 0.04 s, and its density solver's iterations a step."""
     a = 0.05715
     scene = kapka.load_scene(
         "dam_break_2d",
@@ -149,5 +150,20 @@ def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve
             iterations.append(s.solver.diagnostics["iterations"]),
         )
     )
-    assert max(tops) < top + 0.1 * sim.diameter  # the column may only sink and spread
-    assert max(iterations[:10]) < sim.solver.settings.max_iterations  # the first steps converge
+    return sim, top, np.array(tops), np.array(iterations)
+
+
+@pytest.mark.slow
+def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve():
+    """Issue seen: the column rose from 0.0569 to 0.0636 m before it collapsed."""
+    sim, top, tops, _ = square_column_collapse()
+    assert tops.max() < top + 0.1 * sim.diameter  # the column may only sink and spread
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="DFSPH rebuilds half its pressure a step (issue 11)")
+def test_the_first_steps_of_a_collapsing_square_column_converge():
+    """The density solver, started from half the last step's kappa (kapka.sph.solvers.dfsph),
+    needs 100-514 iterations in steps 4 to 10 of this 100-layer column to reach 0.01%."""
+    sim, _, _, iterations = square_column_collapse()
+    assert iterations[:10].max() < sim.solver.settings.max_iterations

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from helpers import compressed_blob
+from helpers import compressed_blob, layer_errors
 
 import kapka
 from kapka.sph.solvers.iisph import pressure_over_density_squared
@@ -101,45 +101,11 @@ def test_a_resting_column_is_an_equilibrium_of_the_mirrored_walls():
     np.testing.assert_allclose(np.median(total[interior]), g, rtol=0.02)
 
 
-def layer_errors(radius: float, max_error: float, walls: str = "koschier2017") -> np.ndarray:
-    """2D column 0.4 m deep at rest under IISPH: the time-averaged pressure of the particles
-    two spacings or more from the side walls, in layers one spacing tall from the floor up to
-    two layers below the surface, minus rho0 g (H - y), over rho0 g H."""
-    overrides = {
-        "simulation.solver": "iisph",
-        "fluid.particle_radius": radius,
-        "iisph.max_error": max_error,
-        "walls.method": walls,
-    }
-    scene = kapka.load_scene("hydrostatic", overrides)
-    rho0, g, fill, s = scene.fluid.rest_density, scene.gravity, 0.4, scene.spacing
-    samples = []
-    kapka.simulate(
-        scene,
-        on_frame=lambda f, _: (
-            samples.append((f.position, f.pressure))
-            if f.time >= scene.simulation.duration - 1.0
-            else None
-        ),
-    )
-    x = np.concatenate([a for a, _ in samples])
-    p = np.concatenate([b for _, b in samples]).astype(np.float64)
-    width = scene.blocks[0].max[0]
-    interior = (x[:, 0] > 2 * s) & (x[:, 0] < width - 2 * s)
-    y = x[:, 1]
-    errors = []
-    for lower in np.arange(0.0, fill - 2 * s, s):
-        inside = interior & (y >= lower) & (y < lower + s)
-        exact = rho0 * g * (fill - y[inside].mean())
-        errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
-    return np.array(errors)
-
-
 def test_column_at_rest_has_the_hydrostatic_pressure():
     """At the default tolerance (0.1%) and 40 layers: every layer within 3% of rho0 g H, the
     floor's included (measured: 2.5% at the third layer, 1.4% at the floor; 70% at the floor
     when the walls pushed with the particle's own pressure)."""
-    errors = layer_errors(0.005, 1e-3)
+    errors = layer_errors("iisph", 0.005, 1e-3)
     assert errors.max() < 0.03, f"{100 * errors.max():.2f}%"
 
 
@@ -152,7 +118,7 @@ def test_hydrostatic_pressure_converges_with_resolution(walls):
     does not shrink: near the floor alternate layers read up to 4.6% off at 40 layers (not
     understood yet). At 0.1% the pressure of 80 layers is not converged (see the manual), so
     the resolution study runs at the tighter tolerance."""
-    coarse = layer_errors(0.01, 1e-4, walls)
-    fine = layer_errors(0.005, 1e-4, walls)
+    coarse = layer_errors("iisph", 0.01, 1e-4, walls)
+    fine = layer_errors("iisph", 0.005, 1e-4, walls)
     assert fine.mean() < coarse.mean()
     assert fine.max() < 0.05 and coarse.max() < 0.05

@@ -11,8 +11,7 @@ constants, with
 - ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
 - ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
   incompressible solvers' pressure terms;
-- ``forces(x, v, rho, p, mat, with_pressure, out)``: the wall's pressure push (if asked) and
-  friction.
+- ``forces(x, v, rho, p, mat, out)``: the wall's pressure push and friction.
 
 The three write ``out`` (and ``grad``) only where ``count`` > 0, and the fluid kernels read
 them only there: most particles are far from a wall, and touching their rows cost the WCSPH

@@ -90,11 +90,11 @@ class Akinci2012:
         args = (self.x, self.volume, self.nbr, self.count, self.near)
         wall_volume_and_gradient_sums(x, *args, 1.0 / self.h, self.sigma, out, grad)
 
-    def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
-        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
-        written where count_i > 0 only."""
+    def forces(self, x, v, rho, p, mat: Material, out) -> None:
+        """out_i = the wall's pressure push and friction (float64), written where count_i > 0
+        only."""
         args = (self.x, self.volume, self.nbr, self.count, self.near)
-        wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
+        wall_forces(x, v, rho, p, *args, mat, out)
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -154,14 +154,13 @@ def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out
 
 
 @njit(cache=True, parallel=True, fastmath=True)
-def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out):
+def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, out):
     """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
     Eq. 11 friction (Morris' Laplacian against a wall at rest, times walls.viscosity; the
     particles do not know the wall's surface, so their velocity is zero, not mirrored)."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
-    wall_pressure = mat.rest_density if with_pressure else 0.0  # a multiplier, not a branch
     for m in prange(near.shape[0]):
         i = near[m]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
@@ -178,7 +177,7 @@ def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, with_pressure, out)
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             g = kernel_grad_factor(np.sqrt(r2), inv_h, mat.sigma)
             p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
-            s = -wall_pressure * vb[b] * (pi_term + p_wall * inv_rho2) * g
+            s = -mat.rest_density * vb[b] * (pi_term + p_wall * inv_rho2) * g
             drag += morris_pair(r2, h2, vb[b], g)
             a0 += s * d0
             a1 += s * d1

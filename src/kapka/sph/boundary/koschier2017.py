@@ -129,13 +129,13 @@ class Koschier2017:
         count_i > 0 only."""
         psi_sums(x, self.near, *self._boxes, self.fit.gamma, True, out, grad)
 
-    def forces(self, x, v, rho, p, mat: Material, with_pressure: bool, out) -> None:
-        """out_i = the wall's pressure push (if ``with_pressure``) and friction (float64),
-        written where count_i > 0 only."""
+    def forces(self, x, v, rho, p, mat: Material, out) -> None:
+        """out_i = the wall's pressure push and friction (float64), written where count_i > 0
+        only."""
         fit = self.fit
         args = (self.near, *self._boxes, fit.gamma, fit.xi, self.faces, self.half, fit.offset)
         args += (0.5 * self.diameter,)
-        wall_forces(x, v, rho, p, *args, mat, with_pressure, out)
+        wall_forces(x, v, rho, p, *args, mat, out)
 
     @property
     def _boxes(self) -> tuple:
@@ -469,10 +469,10 @@ def _half(table, row, q):
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_forces(
     x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
-    offset, closest, mat, with_pressure, out
+    offset, closest, mat, out
 ):  # fmt: skip
-    """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) (if
-    ``with_pressure``) and no-slip friction nu_wall gamma sum_faces N / d_i v_i of the
+    """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) and
+    no-slip friction nu_wall gamma sum_faces N / d_i v_i of the
     particles ``near``, d_i = max(distance - ``offset``, ``closest``) from a face's real
     surface, T0 and N summed over the faces within reach and scaled so that their psi is
     Psi."""
@@ -486,9 +486,7 @@ def wall_forces(
         i = near[m]
         x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
         v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
-        psi, d0, d1, d2 = psi_at(  # grad Psi only for the pressure push
-            x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, with_pressure
-        )
+        psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
         weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
         t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
         e0x = 0.0  # each axis' normal excess T0_n - T0_t
@@ -524,13 +522,12 @@ def wall_forces(
         a0 = f0 * v0
         a1 = f0 * v1
         a2 = f0 * v2
-        if with_pressure:
-            c = -mat.rest_density / (rho[i] * rho[i])
-            push = 2.0 * p[i] * gamma
-            hydro = xi * rho[i] * scale
-            a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
-            a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
-            a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
+        c = -mat.rest_density / (rho[i] * rho[i])
+        push = 2.0 * p[i] * gamma
+        hydro = xi * rho[i] * scale
+        a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
+        a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
+        a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
         out[i, 0] = a0
         out[i, 1] = a1
         out[i, 2] = a2

@@ -13,12 +13,7 @@ A solver declares, as class attributes:
   from the scene's ``[name]`` table, or None;
 - ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
-- ``carried``: names of its per-particle arrays that must follow the particles when sorted;
-- ``mirrored_walls``: true for a solver whose walls mirror the pressure with its hydrostatic
-  head, p_b = p_i + rho_i g . (x_b - x_i) as WCSPH's walls do (kapka.sph.boundary), in a
-  pressure solve: the head is a fixed push among its non-pressure forces (the walls'
-  ``forces`` at p = 0), its pressure solve doing the rest (IISPH;
-  kapka.sph.solvers.pressure_terms).
+- ``carried``: names of its per-particle arrays that must follow the particles when sorted.
 """
 
 from __future__ import annotations
@@ -41,7 +36,6 @@ class Solver:
     frame_fields: ClassVar[tuple[Field, ...]] = ()
     particle_fields: ClassVar[tuple[Field, ...]] = ()
     carried: ClassVar[tuple[str, ...]] = ()
-    mirrored_walls: ClassVar[bool] = False
 
     def __init__(self, sim, settings=None):
         self.sim = sim
@@ -79,15 +73,17 @@ class Solver:
         raise NotImplementedError
 
     def accelerations(self, mat: Material, with_pressure: bool) -> None:
-        """``sim.a``: the boundary's push (with the pressure, if asked) and friction, then the
-        fluid's pressure (if asked), viscosity, gravity and surface tension (kapka.sph.forces)."""
+        """``sim.a``: the boundary's push and friction, then the fluid's pressure (if asked),
+        viscosity, gravity and surface tension (kapka.sph.forces). Without the pressure the
+        walls push with their hydrostatic head alone, the push at p = 0: the fixed part of the
+        incompressible solvers' mirrored walls (kapka.sph.solvers.pressure_terms)."""
         sim = self.sim
         wall = self.buffer("wall_force", (sim.particle_count, 3))
-        pressure, push = sim.p, with_pressure
-        if self.mirrored_walls and not with_pressure:  # the head alone (module docstring)
-            pressure, push = self.buffer("no_pressure", sim.p.shape, sim.p.dtype), True
+        pressure = sim.p
+        if not with_pressure:
+            pressure = self.buffer("no_pressure", sim.p.shape, sim.p.dtype)
             pressure[:] = 0.0
-        sim.boundary.forces(sim.x, sim.v, sim.rho, pressure, mat, push, wall)
+        sim.boundary.forces(sim.x, sim.v, sim.rho, pressure, mat, wall)
         tension = self.buffer("tension", (sim.particle_count if sim.tension else 0, 3))
         if sim.tension:
             work = self.buffer("tension_work", tension.shape)

@@ -5,7 +5,8 @@ WCSPH (2017, Algorithm 2, in SPlisHSPlasH's order):
 
 1. with the positions of the step, the densities rho_i and the factor
    alpha_i = 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad W_ij|^2)  (2017, Eq. 12,
-   volumes V_j = m_j / rho0, the wall's gradient in the first sum only);
+   volumes V_j = m_j / rho0, the mirrored wall's 2 sum_b V_b grad W_ib in the first sum
+   only);
 2. the divergence solver drives D rho / Dt to zero (2017, Eq. 15-17);
 3. non-pressure forces, the CFL time step, v* = v + dt a;
 4. the density solver drives the predicted density rho* = rho + dt D rho / Dt to rho0
@@ -13,19 +14,30 @@ WCSPH (2017, Algorithm 2, in SPlisHSPlasH's order):
 5. x += dt v*.
 
 Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whose velocity
-correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + sum_b V_b kappa_i grad W_ib),
-stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``). kappa is
-kept non-negative (a projected Jacobi iteration, so that a free surface never pulls), and each
-solver's kappa of the last step warm-starts the next (2017, Sec. 4.3), scaled by (dt_last /
-dt)^2 (the divergence solver's by dt_last / dt) as SPlisHSPlasH scales it: the part of kappa
-that removes a density error moves the particles by dt^2 kappa in one step, and carried
-unscaled into a step 1.5 times longer (the growth after a rejected step) it moved a resting
-column 2.25 times too far and threw it up by a fifth of its height; except at the free
-surface (rho below ``SURFACE`` rho0), where pressure carried into a new configuration threw the
-fluid running up the back wall of SPlisHSPlasH's dam break faster than it came (at 100k
-particles 200 steps and 0.004% density error with it, 184 steps, 20% less wall time and
-0.014% without; SPlisHSPlasH keeps it only where the fluid compresses). The fluid's pressure is
-p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver).
+correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + 2 kappa_i sum_b V_b grad
+W_ib), stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``).
+kappa is kept non-negative (a projected Jacobi iteration, so that a free surface never pulls).
+The walls are the fluid's mirror image with WCSPH's hydrostatic head, as IISPH's
+(kapka.sph.solvers.pressure_terms): with the particle's own kappa alone (SPlisHSPlasH's walls)
+the floor layer of a resting column sank towards the wall and read 50-71% above rho0 g (H - y).
+
+Each solver starts from its kappa of the last step (2017, Sec. 4.3), scaled to the new step as
+SPlisHSPlasH scales it, by (dt_last / dt)^2 (the divergence solver's by dt_last / dt): the part
+of kappa that removes a density error moves the particles by dt^2 kappa in one step, and
+carried unscaled into a step 1.5 times longer (the growth after a rejected step) it moved a
+resting column 2.25 times too far. The density solver carries ``WARM_START`` = half of it, as
+IISPH does (Ihmsen et al. 2014, Sec. 3.3): carried whole, the push that removed the last step's
+density error pushes again, a restoring force one step late, and the mirrored resting column
+bounced (the kappa of its bottom quarter swinging between 0.01 and 3 times the hydrostatic,
+speeds up to 0.4 m/s, its pressure profile 20% off); started from half, every solve approaches
+its kappa from below and the column rests (below 1.4 cm/s, within 1.9% of rho0 g (H - y)). The
+price is the half rebuilt every step: the 40-layer column takes 82 iterations a step (10
+carried whole), the square column of Martin & Moyce collapsing at a/100 250 (35; up to 514 in
+its first steps, which therefore run into the 100-iteration cap), SPlisHSPlasH's 30k dam break
+3.2 (2.2) and 17% more wall time. Nothing is carried at the free surface (rho below ``SURFACE``
+rho0), where pressure carried into a new configuration threw the fluid running up the back wall
+of SPlisHSPlasH's dam break faster than it came. The fluid's pressure is p_i = rho0 (kappa_i of
+the density solver + kappa_i of the divergence solver).
 
 When the density solver runs out of iterations the step is rejected and halved (pressure could
 not spread through the fluid within one step of this size); afterwards the step grows back by
@@ -52,6 +64,7 @@ RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 201
 REJECTED_ERROR = 2.0  # a step whose density error ends above this times max_error is redone
 GROWTH = 1.5  # after a rejection the step grows by at most this factor a step
 SMALLEST_STEP = 1e-3  # of simulation.max_time_step: below it a step is accepted as it is
+WARM_START = 0.5  # of the density solver's last kappa (Ihmsen et al. 2014, Sec. 3.3)
 
 
 @dataclass
@@ -123,8 +136,10 @@ class DFSPH(IncompressibleSolver):
         self._dt_limit: float | None = None  # step cap while recovering from a rejection
 
     def start_from(self, pressure: np.ndarray) -> None:
-        """The density solver's kappa = p / rho0; the divergence solver's starts at zero."""
-        self.kappa_density = (pressure / self.sim.material.rest_density).astype(np.float32)
+        """The density solver's kappa, such that its first guess is p / rho0; the divergence
+        solver's starts at zero."""
+        kappa = pressure / (WARM_START * self.sim.material.rest_density)
+        self.kappa_density = kappa.astype(np.float32)
         self.kappa_divergence = np.zeros_like(self.kappa_density)
 
     def step(self, mat: Material, max_dt: float | None) -> float:
@@ -192,6 +207,8 @@ class DFSPH(IncompressibleSolver):
         kappa_total[self.rho_ratio < SURFACE] = 0.0  # no pressure carried at the surface
         if self.solved_at[density] > 0.0:  # kappa for this step's length (module docstring)
             kappa_total *= (self.solved_at[density] / dt) ** (2 if density else 1)
+        if density:
+            kappa_total *= WARM_START
         self.solved_at[density] = dt
         if kappa_total.any():  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)

@@ -23,15 +23,11 @@ Each step, in the paper's three procedures:
 
 Unlike DFSPH's kappa, p is a pressure (Pa): the fluid's pressure field is the solution itself.
 
-The walls are the fluid's mirror image (kapka.sph.solvers.pressure_terms, m = 2): a wall
-takes the particle's pressure and its normal velocity reversed, and the hydrostatic head
-h_i of WCSPH's walls, p_b - p_i = rho_i g . (x_b - x_i), is a fixed push among the
-non-pressure forces (``mirrored_walls``), so a resting column is an equilibrium of the discrete
-equations. The walls of Akinci et al. 2012 (m = 1: the wall pushes with p_i alone, as
-SPlisHSPlasH's do) cannot hold the first layer up by its pressure: at p = rho0 g (H - y) the
-fluid above pushes it down with twice what the wall pushes up, so it sinks towards the wall
-until the wall's gradient has grown enough, and its pressure reads what that compression
-needs. Measured on the resting columns of ``kapka validate`` (r = 5 mm): the floor layer
+The walls are the fluid's mirror image (kapka.sph.solvers.pressure_terms): a wall takes the
+particle's pressure and its normal velocity reversed, and the hydrostatic head h_i of
+WCSPH's walls, p_b - p_i = rho_i g . (x_b - x_i), is a fixed push among the non-pressure
+forces (kapka.sph.solvers.base), so a resting column is an equilibrium of the discrete
+equations. Measured on the resting columns of ``kapka validate`` (r = 5 mm): the floor layer
 69.9% (2D) and 67.7% (3D) above rho0 g (H - y) with the particle's own pressure, 0.6% and
 0.7% mirrored (3D at ``iisph.max_error`` = 0.03%; 9.5% at the 0.1% default, where the column
 moves at up to 9 cm/s); the profile within 2.0% and 1.4%.
@@ -98,7 +94,6 @@ class IISPH(IncompressibleSolver):
     Settings = IISPHSettings
     frame_fields = (Field("iterations", "float64", 1, "", "pressure solver iterations per step"),)
     carried = ("pressure",)
-    mirrored_walls = True
 
     def __init__(self, sim, settings: IISPHSettings):
         super().__init__(sim, settings)

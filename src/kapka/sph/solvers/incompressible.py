@@ -1,6 +1,7 @@
 """What the incompressible solvers (DFSPH, IISPH) share: a tolerance on the average density
-error, densities by summation and the factor alpha of kapka.sph.solvers.pressure_terms,
-non-pressure forces, and time steps limited by the flow's speed alone (no speed of sound)."""
+error, densities by summation, the factor alpha and the mirrored walls of
+kapka.sph.solvers.pressure_terms, non-pressure forces (the walls' hydrostatic head among
+them), and time steps limited by the flow's speed alone (no speed of sound)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ class IncompressibleSolver(Solver):
         super().__init__(sim, settings)
         self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
         self.alpha = np.zeros(0, np.float32)
-        self.wall_grad = np.empty((0, 3), np.float32)  # sum_b V_b grad W_ib per particle
+        self.wall_grad = np.empty((0, 3), np.float32)  # 2 sum_b V_b grad W_ib per particle
 
     @classmethod
     def tolerance(cls, settings) -> float:
@@ -91,7 +92,6 @@ class IncompressibleSolver(Solver):
             wall_grad_sum,
             sim.boundary.count,
             sim.material,
-            2.0 if self.mirrored_walls else 1.0,  # kapka.sph.solvers.pressure_terms
             self.rho_ratio,
             self.alpha,
             self.wall_grad,

@@ -5,18 +5,22 @@ the boundary's sum_b V_b grad W_ib; every solver iteration then runs two sums ov
 neighbour lists (volumes V_j = m_j / rho0), each recomputing V_j grad W_ij from the positions:
 
 - :func:`velocity_divergence`: D(rho/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij
-  + m v_i . sum_b V_b grad W_ib (Koschier et al. 2019, Eq. 20 with Akinci's boundary);
+  + 2 v_i . sum_b V_b grad W_ib (Koschier et al. 2019, Eq. 20 with Akinci's boundary);
 - :func:`apply_kappa`: the symmetric pressure-like gradient
-  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + m kappa_i sum_b V_b grad W_ib)
+  v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + 2 kappa_i sum_b V_b grad W_ib)
   (Bender & Koschier 2017, Eq. 11; Akinci et al. 2012, Eq. 10).
 
-m is 2 for a solver with ``mirrored_walls`` (kapka.sph.solvers.base), else 1, folded into
-the stored wall gradient m sum_b V_b grad W_ib. With m = 1 the wall pushes with the
-particle's own kappa (SPlisHSPlasH's walls, DFSPH). With m = 2 the wall is i's mirror image
-(mirror ghosts: Colagrossi & Landrini 2003, J. Comput. Phys. 191): its pressure is i's,
-kappa_b = kappa_i, and its normal velocity is i's reversed, so the wall counts twice in the
-push and in the divergence alike (IISPH). Either way the divergence is minus the transpose
-of the gradient, and the pressure system D G of the solvers stays symmetric.
+The wall is i's mirror image (mirror ghosts: Colagrossi & Landrini 2003, J. Comput. Phys.
+191): its pressure is i's, kappa_b = kappa_i, and its normal velocity is i's reversed, so the
+wall counts twice (``MIRROR``, folded into the stored wall gradient 2 sum_b V_b grad W_ib) in
+the push and in the divergence alike; the divergence stays minus the transpose of the
+gradient, and the pressure system D G of the solvers symmetric. The walls' hydrostatic head
+is a fixed push among the non-pressure forces (kapka.sph.solvers.base). Pushing with the
+particle's own kappa alone (SPlisHSPlasH's walls, Akinci et al. 2012) cannot hold the first
+layer of a resting column up at its hydrostatic pressure: the fluid above pushes it down with
+twice what the wall pushes up, so it sinks towards the wall until the wall's gradient has
+grown enough, and its pressure reads what that compression needs (50-71% above
+rho0 g (H - y) in the columns of ``kapka validate``).
 
 Recomputing beats storing the pair gradients: the positions of a neighbourhood sit in cache
 after the sort, while stored gradients (n x capacity x 3 floats, 77 MB at 100k particles) come
@@ -30,17 +34,18 @@ from numba import njit, prange
 from ..kernels import kernel_grad_factor, kernel_w
 from ..periodic import nearest_image
 
+MIRROR = 2.0  # the wall's share of the pressure terms: i and its mirror image (module docstring)
+
 
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, mirror, rho_ratio, alpha, wall_grad
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
 ):  # fmt: skip
-    """In one pass over the neighbours: rho_i / rho0 by summation, the wall's gradient
-    w_i = m sum_b V_b grad W_ib of the pressure terms (wall_grad[i], m = ``mirror``, from
-    ``wall_grad_sum``; the boundary's sums are read where ``wall_count`` > 0, zero elsewhere)
-    and the DFSPH factor alpha_i = 1 / (|sum_j V_j grad W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2)
-    (Bender & Koschier 2017, Eq. 12, the wall in the first sum only): i's density response to
-    its own kappa."""
+    """In one pass over the neighbours: rho_i / rho0 by summation, the wall's gradient w_i = 2
+    sum_b V_b grad W_ib of the pressure terms (wall_grad[i], from ``wall_grad_sum``; the
+    boundary's sums are read where ``wall_count`` > 0, zero elsewhere) and the DFSPH factor
+    alpha_i = 1 / (|sum_j V_j grad W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier
+    2017, Eq. 12, the wall in the first sum only): i's density response to its own kappa."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(x.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
@@ -63,9 +68,9 @@ def density_and_factor(
         w1 = 0.0
         w2 = 0.0
         if wall_count[i] > 0:
-            w0 = mirror * wall_grad_sum[i, 0]
-            w1 = mirror * wall_grad_sum[i, 1]
-            w2 = mirror * wall_grad_sum[i, 2]
+            w0 = MIRROR * wall_grad_sum[i, 0]
+            w1 = MIRROR * wall_grad_sum[i, 1]
+            w2 = MIRROR * wall_grad_sum[i, 2]
             ratio += wall_sum[i]
         wall_grad[i, 0] = w0
         wall_grad[i, 1] = w1
@@ -80,7 +85,8 @@ def density_and_factor(
 
 @njit(cache=True, fastmath=True, inline="always")
 def divergence_at(i, v, x, nbr, count, mat, wall_grad):
-    """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . sum_b V_b grad W_ib."""
+    """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . w_i (w_i: the stored
+    wall gradient of :func:`density_and_factor`)."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
@@ -102,7 +108,7 @@ def velocity_divergence(v, x, nbr, count, mat, wall_grad, out):
 
 @njit(cache=True, parallel=True, fastmath=True)
 def apply_kappa(v, x, nbr, count, mat, wall_grad, kappa, dt):
-    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i sum_b V_b grad W_ib)."""
+    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i w_i)."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     for i in prange(v.shape[0]):
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]

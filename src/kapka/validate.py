@@ -21,6 +21,7 @@ from .scene import load_scene
 from .simulation import Simulation, SimulationBlowup
 from .sph.solvers import SOLVERS
 
+PRESSURE_TOLERANCE = 0.02  # of rho0 g H: the hydrostatic case's line (issue 11)
 MM_SHIFT = 0.175  # release delay of Martin & Moyce's gate in T, as Lethe's validation uses
 
 
@@ -89,11 +90,11 @@ def _verdict(ok: bool, failure: str) -> str:
 def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     """Resting column, 2D and 3D, every solver: time-averaged p(y) against rho0 g (H - y).
 
-    WCSPH passes when every bin below the top two particle layers is within 5% of rho0 g H
-    (H: the settled surface, lowered by rho0 g H^2 / 2k by the linear EOS). A solver with a
-    tolerance (DFSPH, IISPH) passes when its average density error stays below that tolerance
-    plus 0.05%; its pressure is shown, not asserted. Shown for every solver: the layer on the
-    floor and a pressure probe on the floor's centre against rho0 g H (issue 11 asks 2%).
+    Every solver passes when every bin below the top two particle layers, the floor's
+    included, is within ``PRESSURE_TOLERANCE`` (2%) of rho0 g H (H: the settled surface,
+    lowered by rho0 g H^2 / 2k by WCSPH's linear EOS), and so is a pressure probe on the
+    floor's centre against rho0 g H (issue 11); a solver with a tolerance (DFSPH, IISPH) also
+    keeps its average density error below that tolerance plus 0.05%.
     """
     plt = _plt()
     cases = [(dim, solver) for dim in (2, 3) for solver in SOLVERS]
@@ -159,8 +160,9 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         bottom = float(deviation[0]) if keep.any() else math.nan
         probe = float(np.mean(floor) / head - 1.0) if floor else math.nan
         density_error = float(np.mean(errors)) if errors else math.nan
-        ok = worst < 0.05 if tolerance is None else density_error < tolerance + 0.0005
-        ok &= not failure
+        ok = worst < PRESSURE_TOLERANCE and abs(probe) < PRESSURE_TOLERANCE and not failure
+        if tolerance is not None:
+            ok &= density_error < tolerance + 0.0005
         passed &= ok
         verdict = _verdict(ok, failure)
         rows.append(
@@ -182,8 +184,9 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
     return CaseResult(
         "Hydrostatic column",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: WCSPH profiles within 5% of rho0 g H below the top "
-        "two layers; DFSPH and IISPH average density error below tolerance + 0.05%",
+        f"{'PASS' if passed else 'FAIL'}: every solver's profile below the top two layers, "
+        "the floor layer included, and its floor probe within 2% of rho0 g H; DFSPH's and "
+        "IISPH's average density error below their tolerance + 0.05%",
         "hydrostatic.png",
         [
             "| case | solver | particles | max profile error (of rho0 g H) | floor layer | "
@@ -192,17 +195,14 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
             *rows,
         ],
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
-        "IISPH's pressure is its pressure Poisson equation's, its walls the fluid's mirror "
-        "image with WCSPH's hydrostatic head (kapka.sph.solvers.iisph): the 2D column, its "
-        "floor layer included, is within about 2% at the 0.1% default tolerance; the 3D column "
-        "moves at that tolerance and reads up to 9.5% off at its floor (1.4% at "
-        "iisph.max_error = 3e-4, the manual). DFSPH's pressure is rho0 times the solvers' "
-        "kappa, Lagrange multipliers of a Jacobi iteration stopped at 0.01% density error, "
-        "and its walls push with the particle's own kappa (SPlisHSPlasH's walls): the floor "
-        "layer, which that push cannot hold up at its hydrostatic pressure, sinks towards the "
-        "wall and reads about twice its value, and the column rocks at up to 0.25 m/s (the "
-        "manual, issue 11). The floor probe is the Shepard-normalised wall point rule of "
-        "kapka.sph.probes.",
+        "DFSPH's and IISPH's walls are the fluid's mirror image with WCSPH's hydrostatic head "
+        "(kapka.sph.solvers.pressure_terms); DFSPH's pressure is rho0 times its solvers' "
+        "kappa. IISPH's 3D column moves at its 0.1% default tolerance and reads up to 9.5% "
+        "off at its floor (1.4% at iisph.max_error = 3e-4, the manual). The floor probe is the "
+        "Shepard-normalised wall point rule of kapka.sph.probes; in 2D it reads the first two "
+        "layers, whose pressures near the density map's floor alternate (about -2% and +5% "
+        "at the probe in the 2D column under DFSPH, while the floor layer across the column "
+        "averages within 1%) (issue 11).",
     )
 
 

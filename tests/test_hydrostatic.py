@@ -6,7 +6,6 @@ import pytest
 import kapka
 from kapka.sph.grid import GridGeometry, NeighbourSearch
 from kapka.sph.hydrostatic import hydrostatic_pressure, surface_distance
-from kapka.sph.solvers.dfsph import WARM_START
 
 RHO0, G = 1000.0, 9.81
 
@@ -60,8 +59,8 @@ def test_a_tank_at_rest_starts_at_rho0_g_depth_and_its_surface_at_zero(dimension
     assert 0.3 * sim.particle_count < full.sum() < sim.particle_count
     np.testing.assert_allclose(sim.p[full], RHO0 * G * (surface - y[full]), rtol=1e-5)
     assert (sim.p[~full] == 0).all()
-    # DFSPH's density solver starts from WARM_START times its carried kappa: p / rho0
-    first_guess = WARM_START * sim.solver.kappa_density
+    # DFSPH's density solver starts from dfsph.warm_start times its carried kappa: p / rho0
+    first_guess = sim.solver.settings.warm_start * sim.solver.kappa_density
     np.testing.assert_allclose(first_guess * RHO0, sim.p, rtol=1e-6)
 
 

@@ -25,19 +25,21 @@ Each solver starts from its kappa of the last step (2017, Sec. 4.3), scaled to t
 SPlisHSPlasH scales it, by (dt_last / dt)^2 (the divergence solver's by dt_last / dt): the part
 of kappa that removes a density error moves the particles by dt^2 kappa in one step, and
 carried unscaled into a step 1.5 times longer (the growth after a rejected step) it moved a
-resting column 2.25 times too far. The density solver carries ``WARM_START`` = half of it, as
-IISPH does (Ihmsen et al. 2014, Sec. 3.3): carried whole, the push that removed the last step's
-density error pushes again, a restoring force one step late, and the mirrored resting column
-bounced (the kappa of its bottom quarter swinging between 0.01 and 3 times the hydrostatic,
-speeds up to 0.4 m/s, its pressure profile 20% off); started from half, every solve approaches
-its kappa from below and the column rests (below 1.4 cm/s, within 1.9% of rho0 g (H - y)). The
-price is the half rebuilt every step: the 40-layer column takes 82 iterations a step (10
-carried whole), the square column of Martin & Moyce collapsing at a/100 250 (35; up to 514 in
-its first steps, which therefore run into the 100-iteration cap), SPlisHSPlasH's 30k dam break
-3.2 (2.2) and 17% more wall time. Nothing is carried at the free surface (rho below ``SURFACE``
-rho0), where pressure carried into a new configuration threw the fluid running up the back wall
-of SPlisHSPlasH's dam break faster than it came. The fluid's pressure is p_i = rho0 (kappa_i of
-the density solver + kappa_i of the divergence solver).
+resting column 2.25 times too far. The density solver carries ``dfsph.warm_start`` = half of
+it, as IISPH does (Ihmsen et al. 2014, Sec. 3.3): carried whole, the push that removed the last
+step's density error pushes again, a restoring force one step late, and the mirrored resting
+column bounced (the kappa of its bottom quarter swinging between 0.01 and 3 times the
+hydrostatic, speeds up to 0.4 m/s, its pressure profile 20% off); started from half, every
+solve approaches its kappa from below and the column rests (below 1.4 cm/s, within 1.9% of rho0
+g (H - y)). The price is the half rebuilt every step: the 40-layer column takes 82 iterations a
+step (10 carried whole), the square column of Martin & Moyce collapsing at a/100 250 (35; up to
+514 in its first steps, which therefore run into the 100-iteration cap), the 3D dam break of
+``kapka validate`` at the 0.01% default 58 (16) and 2.6 times the wall time, SPlisHSPlasH's 30k
+dam break at 0.05% 3.2 (2.2). ``dfsph.warm_start`` = 1 carries it whole, for speed where
+pressures next to walls and fluid at rest do not matter. Nothing is carried at the free surface
+(rho below ``SURFACE`` rho0), where pressure carried into a new configuration threw the fluid
+running up the back wall of SPlisHSPlasH's dam break faster than it came. The fluid's pressure
+is p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver).
 
 When the density solver runs out of iterations the step is rejected and halved (pressure could
 not spread through the fluid within one step of this size); afterwards the step grows back by
@@ -64,7 +66,6 @@ RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 201
 REJECTED_ERROR = 2.0  # a step whose density error ends above this times max_error is redone
 GROWTH = 1.5  # after a rejection the step grows by at most this factor a step
 SMALLEST_STEP = 1e-3  # of simulation.max_time_step: below it a step is accepted as it is
-WARM_START = 0.5  # of the density solver's last kappa (Ihmsen et al. 2014, Sec. 3.3)
 
 
 @dataclass
@@ -87,6 +88,15 @@ class DFSPHSettings:
     )
     max_iterations: int = setting(100, "", "iterations at most, per solver and step", low=1)
     divergence_solver: bool = setting(True, "", "run the divergence solver")
+    warm_start: float = setting(
+        0.5,
+        "",
+        "share of the last step's kappa the density solver starts from (0.5: pressures that "
+        "hold at walls; 1: SPlisHSPlasH's, fewer iterations, a resting fluid bounces)",
+        low=0.0,
+        high=1.0,
+        low_open=True,
+    )
 
 
 @njit(cache=True, parallel=True, fastmath=True)
@@ -138,7 +148,7 @@ class DFSPH(IncompressibleSolver):
     def start_from(self, pressure: np.ndarray) -> None:
         """The density solver's kappa, such that its first guess is p / rho0; the divergence
         solver's starts at zero."""
-        kappa = pressure / (WARM_START * self.sim.material.rest_density)
+        kappa = pressure / (self.settings.warm_start * self.sim.material.rest_density)
         self.kappa_density = kappa.astype(np.float32)
         self.kappa_divergence = np.zeros_like(self.kappa_density)
 
@@ -208,7 +218,7 @@ class DFSPH(IncompressibleSolver):
         if self.solved_at[density] > 0.0:  # kappa for this step's length (module docstring)
             kappa_total *= (self.solved_at[density] / dt) ** (2 if density else 1)
         if density:
-            kappa_total *= WARM_START
+            kappa_total *= self.settings.warm_start
         self.solved_at[density] = dt
         if kappa_total.any():  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)

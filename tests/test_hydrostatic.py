@@ -124,9 +124,11 @@ def test_pressure_falls_to_zero_towards_a_free_side_face():
     assert p[corner] <= RHO0 * G * 1.5 * d
 
 
+@pytest.fixture(scope="module")
 def square_column_collapse():
     """The top of a 2D square column (a = 0.05715 m, a/100 spacing) under DFSPH before and
-    over its first 0.04 s, and its density solver's iterations a step."""
+    over its first 0.04 s, and its density solver's iterations a step (run once for the two
+    tests below)."""
     a = 0.05715
     scene = kapka.load_scene(
         "dam_break_2d",
@@ -153,16 +155,18 @@ def square_column_collapse():
 
 
 @pytest.mark.slow
-def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve():
+def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve(
+    square_column_collapse,
+):
     """Issue seen: the column rose from 0.0569 to 0.0636 m before it collapsed."""
-    sim, top, tops, _ = square_column_collapse()
+    sim, top, tops, _ = square_column_collapse
     assert tops.max() < top + 0.1 * sim.diameter  # the column may only sink and spread
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="DFSPH rebuilds half its pressure a step (issue 11)")
-def test_the_first_steps_of_a_collapsing_square_column_converge():
+def test_the_first_steps_of_a_collapsing_square_column_converge(square_column_collapse):
     """The density solver, started from half the last step's kappa (kapka.sph.solvers.dfsph),
     needs 100-514 iterations in steps 4 to 10 of this 100-layer column to reach 0.01%."""
-    sim, _, _, iterations = square_column_collapse()
+    sim, _, _, iterations = square_column_collapse
     assert iterations[:10].max() < sim.solver.settings.max_iterations

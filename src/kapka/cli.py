@@ -48,14 +48,30 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "scene",
         nargs="?",
-        default="cube",
         help="built-in scene name or path to a .toml file (default: cube)",
     )
     sim.add_argument(
         "-o",
         "--output",
-        default="simulation.nk",
         help="recording to write (default: simulation.nk)",
+    )
+    sim.add_argument(
+        "--resume",
+        metavar="FILE",
+        help="go on with a stopped, failed or killed recording from its last intact frame, "
+        "appending to it (its scene; only --set simulation.duration may change)",
+    )
+    sim.add_argument(
+        "--from",
+        dest="branch_from",
+        metavar="FILE",
+        help="start from a frame of this recording instead of the scene's blocks",
+    )
+    sim.add_argument(
+        "--frame",
+        type=int,
+        default=-1,
+        help="with --from: the frame to start from (default: the last; negative counts back)",
     )
     sim.add_argument(
         "--set",
@@ -283,33 +299,87 @@ def _fail(message: str, code: int = EXIT_INPUT) -> int:
 # --------------------------------------------------------------------------- simulate
 
 
-def cmd_simulate(args) -> int:
-    from rich.console import Console
-
-    from .runner import simulate
+def _new_run(args, console):
+    """The scene, its simulation (from the scene's blocks or a recorded frame) and the
+    recording to write, of ``kapka simulate SCENE [--from FILE --frame N]``."""
+    from .recording import RecordingError
+    from .runner import branched
     from .scene import SceneError, load_scene
-    from .simulation import Simulation, SimulationBlowup
-    from .sph import kernels_are_cached
+    from .simulation import Simulation
 
-    console = Console(stderr=True, quiet=args.quiet or args.progress_json)
     try:
-        scene = load_scene(args.scene, args.overrides)
+        scene = load_scene(args.scene or "cube", args.overrides)
     except SceneError as exc:
         raise UserError(str(exc)) from None
-    output = Path(args.output)
+    output = Path(args.output or "simulation.nk")
     if output.exists() and not args.force:
         raise UserError(
             f"{output} exists; use --force to overwrite it or -o to choose another file"
         )
+    if args.branch_from and Path(args.branch_from).resolve() == output.resolve():
+        raise UserError(f"{output}: write the branch to another file than the one it starts from")
     if output.suffix != ".nk":
         console.print(f"[yellow]note:[/] {output} does not end in .nk")
+    if not args.branch_from:
+        return scene, Simulation(scene), output
+    try:
+        sim = branched(scene, args.branch_from, args.frame)
+    except (RecordingError, SceneError) as exc:
+        raise UserError(str(exc)) from None
+    console.print(f"Starting from {args.branch_from} at t = {sim.time:.4g} s.")
+    return scene, sim, output
+
+
+def _resumed_run(args, console):
+    """The recorded scene, its simulation at the last intact frame and the recording, of
+    ``kapka simulate --resume FILE``."""
+    from .recording import RecordingError
+    from .runner import resumed
+    from .scene import SceneError
+    from .scene.loading import parse_overrides
+
+    for flag, given in (("a scene", args.scene), ("-o", args.output), ("--from", args.branch_from)):
+        if given:
+            raise UserError(
+                f"--resume goes on with the recording's own scene and file; {flag} does not "
+                "go with it (to change parameters, start a branch: SCENE --from FILE)"
+            )
+    duration = None
+    try:
+        for key, value in parse_overrides(args.overrides, "--set"):
+            if key != "simulation.duration":
+                raise UserError(
+                    f"--set {key}: --resume changes only simulation.duration (to change "
+                    f"parameters, start a branch: SCENE --from {args.resume})"
+                )
+            if isinstance(value, bool) or not isinstance(value, int | float) or value <= 0:
+                raise UserError(f"--set simulation.duration={value}: must be a positive number")
+            duration = float(value)
+        sim = resumed(args.resume, duration)
+    except (RecordingError, SceneError) as exc:
+        raise UserError(str(exc)) from None
+    console.print(f"Resuming {args.resume} at t = {sim.time:.4g} s (frame {sim.next_frame - 1}).")
+    return sim.scene, sim, Path(args.resume)
+
+
+def cmd_simulate(args) -> int:
+    from rich.console import Console
+
+    from .runner import simulate
+    from .simulation import SimulationBlowup
+    from .sph import kernels_are_cached
+
+    console = Console(stderr=True, quiet=args.quiet or args.progress_json)
     if not kernels_are_cached():
         console.print(
             "Compiling kernels (first run only; later runs load them from the cache, "
             "this takes about a minute)..."
         )
     started = time.perf_counter()
-    sim = Simulation(scene)
+    if args.resume:
+        scene, sim, output = _resumed_run(args, console)
+    else:
+        scene, sim, output = _new_run(args, console)
     progress = _JsonProgress(scene, sim) if args.progress_json else _Progress(console, scene, sim)
     code = 0
     # Ctrl-C asks the run to stop after the current step: an interrupt that lands inside a
@@ -349,7 +419,7 @@ def cmd_simulate(args) -> int:
         raise UserError(f"{output}: cannot write recording: {exc}") from None
     finally:
         signal.signal(signal.SIGINT, previous)
-    _print_summary(scene, stats, output, time.perf_counter() - started)
+    _print_summary(scene, stats, output, time.perf_counter() - started + sim.elapsed_before)
     return code
 
 

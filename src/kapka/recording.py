@@ -24,11 +24,11 @@ from . import __version__
 from .files import atomic_output
 from .scene import Scene, SceneError, scene_from_dict
 from .simulation import Frame, RunStats
-from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS
+from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, STATE_FRAME_FIELDS, STATE_PARTICLE_FIELDS
 from .sph.solvers import SOLVERS
 
 FORMAT_NAME = "kapka recording"
-FORMAT_VERSION = 2  # 2: fields declared by the solver (pressure; iterations only where run)
+FORMAT_VERSION = 3  # 2: fields declared by the solver; 3: the state a continuation needs
 # the frame table's columns that place a frame; the others are its figures (Frame.values)
 FRAME_PLACEMENT = ("time", "step", "wall_time", "offset", "count", "particles_lost")
 SUMMARY_FIELDS = (
@@ -47,7 +47,8 @@ class RecordingError(ValueError):
 
 
 class RecordingWriter:
-    """Appends frames of one run to a new ``.nk`` file; ``close(stats)`` ends it."""
+    """Appends frames of one run to a new ``.nk`` file (or, through :meth:`append_to`, to
+    the intact frames of an existing one); ``close(stats)`` ends it."""
 
     def __init__(
         self,
@@ -86,9 +87,13 @@ class RecordingWriter:
         solver = SOLVERS[scene.simulation.solver]
         self.frame_fields = FRAME_FIELDS + solver.frame_fields
         self.particle_fields = PARTICLE_FIELDS + solver.particle_fields
+        self.state_frame_fields = STATE_FRAME_FIELDS + solver.state_values
+        self.state_particle_fields = STATE_PARTICLE_FIELDS + solver.state_fields()
         for group, fields, rows in (
             (f.create_group("frames"), self.frame_fields, 1024),
             (f.create_group("particles"), self.particle_fields, chunk_rows),
+            (f.create_group("state/frames"), self.state_frame_fields, 1024),
+            (f.create_group("state/particles"), self.state_particle_fields, chunk_rows),
         ):
             for field in fields:
                 shape = field.shape(d)
@@ -118,19 +123,72 @@ class RecordingWriter:
         self.frames_written = 0
         self._rows = 0
 
+    @classmethod
+    def append_to(
+        cls, path: str | os.PathLike, scene: Scene, frames: int, boundary=None
+    ) -> RecordingWriter:
+        """A writer that goes on after the first ``frames`` intact frames of the recording
+        ``path`` (of ``scene``'s layout): they are copied into a new file beside it, which
+        then replaces it, so that a file whose writer was killed (which HDF5 opens for
+        reading only) can grow, and a failure on the way leaves the original as it was."""
+        path = Path(path)
+        temp = path.with_name(f".{path.name}.resuming")
+        writer = cls(temp, scene, force=True, boundary=boundary)
+        try:
+            with Recording.open(path) as rec:
+                writer._copy_frames(rec._file, frames)
+            os.replace(temp, path)
+        except BaseException:
+            writer._file.close()
+            temp.unlink(missing_ok=True)
+            raise
+        writer.path = path
+        return writer
+
+    def _copy_frames(self, source: h5py.File, frames: int, block: int = 1 << 20) -> None:
+        """Append the first ``frames`` frames of ``source`` (the same layout), in blocks of
+        rows."""
+        if frames == 0:
+            return
+        table = source["frames"]
+        rows = int(table["offset"][frames - 1] + table["count"][frames - 1])
+        groups = [("frames", frames), ("particles", rows)]
+        groups += [("state/frames", frames), ("state/particles", rows)]
+        if "probes" in self._file:
+            groups.append(("probes", frames))
+        for name, count in groups:
+            targets = self._file[name]
+            for key in [None] if name == "probes" else list(targets):
+                ds = targets if key is None else targets[key]
+                src = source[name] if key is None else source[name][key]
+                ds.resize(count, axis=0)
+                for lo in range(0, count, block):
+                    ds[lo : min(lo + block, count)] = src[lo : min(lo + block, count)]
+                ds.flush()
+        self.frames_written, self._rows = frames, rows
+
     def write(self, frame: Frame, particles_lost: int = 0, wall_time: float = 0.0) -> None:
         """Append one frame and flush it to disk."""
         f = self._file
         n = frame.position.shape[0]
         start, stop = self._rows, self._rows + n
-        particles = f["particles"]
-        for field in self.particle_fields:
-            ds = particles[field.name]
-            ds.resize(stop, axis=0)
-            ds[start:stop] = frame.particles[field.name]
-            ds.flush()
+        tables = [(f["particles"], self.particle_fields, frame.particles)]
+        if frame.state is not None:  # written before the frame's entry, as its particles
+            tables.append((f["state/particles"], self.state_particle_fields, frame.state))
+        for group, fields, values in tables:
+            for field in fields:
+                ds = group[field.name]
+                ds.resize(stop, axis=0)
+                ds[start:stop] = values[field.name]
+                ds.flush()
         self._rows = stop
         k = self.frames_written
+        if frame.state is not None:
+            for field in self.state_frame_fields:
+                ds = f["state/frames"][field.name]
+                ds.resize(k + 1, axis=0)
+                ds[k] = frame.state[field.name]
+                ds.flush()
         if frame.probes is not None:
             ds = f["probes"]
             ds.resize(k + 1, axis=0)
@@ -277,8 +335,9 @@ class Recording:
             )
         return self._frames[name][: self.frame_count]
 
-    def frame(self, index: int) -> Frame:
-        """Frame ``index`` (negative counts from the end), read from disk."""
+    def frame(self, index: int, state: bool = False) -> Frame:
+        """Frame ``index`` (negative counts from the end), read from disk; with ``state``,
+        also what a continuation needs (``Frame.state``; None where the file lacks it)."""
         n = self.frame_count
         if not -n <= index < n:
             raise IndexError(f"frame {index} out of range: {self.path} has {n} frames")
@@ -295,7 +354,22 @@ class Recording:
                 for name, ds in self._frames.items()
                 if name not in FRAME_PLACEMENT
             },
+            state=self._state(index, start, stop) if state else None,
         )
+
+    def _state(self, index: int, start: int, stop: int) -> dict | None:
+        """The frame's state group rows, with its lost particles and wall time, or None
+        (a file before format 3)."""
+        if "state" not in self._file:
+            return None
+        frames, particles = self._file["state/frames"], self._file["state/particles"]
+        state = {name: ds[index].item() for name, ds in frames.items() if ds.shape[0] > index}
+        state |= {name: ds[start:stop] for name, ds in particles.items() if ds.shape[0] >= stop}
+        if len(state) < len(frames) + len(particles):
+            return None
+        state["particles_lost"] = int(self._frames["particles_lost"][index])
+        state["wall_time"] = float(self._frames["wall_time"][index])
+        return state
 
     @property
     def probe_names(self) -> list[str]:
@@ -389,6 +463,10 @@ def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = F
             for group, count in (("frames", n), ("particles", rows)):
                 for name, ds in file[group].items():
                     _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
+            if "state" in file:
+                for group, count in (("state/frames", n), ("state/particles", rows)):
+                    for name, ds in file[group].items():
+                        _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
             if "probes" in file:
                 _copy_rows(file["probes"], out, "probes", n).attrs.update(
                     dict(file["probes"].attrs)

@@ -17,7 +17,13 @@ from .scene import Scene
 from .sph import probes
 from .sph.boundary import BOUNDARIES
 from .sph.boundary.sampling import count_in_solids, inside_box, obstacle_corners
-from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
+from .sph.fields import (
+    FRAME_FIELDS,
+    PARTICLE_FIELDS,
+    STATE_FRAME_FIELDS,
+    STATE_PARTICLE_FIELDS,
+    Field,
+)
 from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
 from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
@@ -40,6 +46,7 @@ class Frame:
     with d components) and the per-frame figures (``values``: the average density error and
     the solver's diagnostics over the steps since the previous frame). Each is also an
     attribute: ``frame.position``, ``frame.density_error``; ``frame.ids`` is the ``id`` field.
+    ``state`` holds what a continuation needs beyond them (:meth:`Simulation.continue_from`).
     """
 
     index: int
@@ -48,6 +55,7 @@ class Frame:
     particles: dict[str, np.ndarray]
     values: dict[str, float] = field(default_factory=dict)
     probes: np.ndarray | None = None  # one value per scene probe (Pa or m)
+    state: dict | None = None  # state fields (kapka.sph.fields) and the solver's, by name
 
     def __getattr__(self, name: str):
         fields = self.__dict__
@@ -213,6 +221,10 @@ class Simulation:
         self.count = np.zeros(0, np.int32)
         self._since_frame = self._empty_tally()  # steps and solver sums since the last frame
         self.time = 0.0
+        self.start_time = 0.0  # the time of frame 0: later for a branch of another run
+        self.next_frame = 0  # index of the next output frame (frame_times)
+        self.elapsed_before = 0.0  # wall-clock seconds of the run before it was resumed
+        self._branch_pressure: tuple | None = None  # a branch's (ids, recorded pressure)
         self.steps = 0
         self.stats = RunStats(
             particles=self.particle_count, boundary_particles=self.boundary.x.shape[0]
@@ -264,7 +276,7 @@ class Simulation:
     def find_neighbours(self) -> None:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
-        self.stats.wall_crossings += count_in_solids(self.x, *self._solids)
+        self.stats.wall_crossings += self.particles_in_solids()
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             lost = int((~inside).sum())
@@ -284,6 +296,10 @@ class Simulation:
                 setattr(self.solver, name, values[inside][order])
         self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
         self.boundary.find_neighbours(self.x)
+
+    def particles_in_solids(self) -> int:
+        """Fluid particles outside the container or inside an obstacle now."""
+        return int(count_in_solids(self.x, *self._solids))
 
     def step(self, max_dt: float | None = None) -> float:
         """Advance by one adaptive time step (at most ``max_dt``); returns the step taken."""
@@ -464,7 +480,88 @@ class Simulation:
             particles={f.name: state[f.name][order] for f in self.particle_fields},
             values={name: total / steps for name, total in tally.items() if name != "steps"},
             probes=self.probe_values() if self.scene.probes else None,
+            state=self.state(order),
         )
+
+    @property
+    def state_particle_fields(self) -> tuple[Field, ...]:
+        return STATE_PARTICLE_FIELDS + self.solver.state_fields()
+
+    @property
+    def state_frame_fields(self) -> tuple[Field, ...]:
+        return STATE_FRAME_FIELDS + self.solver.state_values
+
+    def state(self, order: np.ndarray) -> dict:
+        """What a continuation needs beyond the frame: per particle (in id ``order``) its
+        place in memory and the solver's carried arrays, and the run's and the solver's
+        numbers."""
+        st = self.stats
+        values = {
+            "start_time": self.start_time,
+            "last_dt": self.last_dt,
+            "initial_energy": self.initial_energy or 0.0,
+            "body_work": self.body_work,
+            "wall_crossings": st.wall_crossings,
+            "wall_contacts": st.wall_contacts,
+            "max_density_error": st.max_density_error,
+            "max_mean_density_error": st.max_mean_density_error,
+            **self.solver.state(),
+        }
+        rank = np.arange(self.particle_count, dtype=np.int32)
+        arrays = {"rank": rank}
+        for name in self.solver.carried:
+            carried = getattr(self.solver, name)
+            if carried.shape[0] != self.particle_count:  # not made yet: it starts at zero
+                carried = np.zeros(self.particle_count, np.float32)
+            arrays[name] = carried
+        return values | {name: a[order] for name, a in arrays.items()}
+
+    def continue_from(self, frame: Frame, resume: bool) -> None:
+        """Take a recorded frame as this run's state.
+
+        ``resume``: the recorded run goes on after it, as if it had not been interrupted: its
+        particles in their memory order, the solver's warm start, the step, the energy
+        budget and the counters as they were (the frame's ``state``), so that the steps
+        that follow repeat those of the uninterrupted run. Otherwise a new run (a branch,
+        possibly of a changed scene) starts from the frame's particles at its time, with its
+        own frame 0 there; the solver starts from the frame's pressure.
+        """
+        state = frame.state or {}
+        d, n = self.dimension, len(frame.ids)
+        order = np.argsort(state["rank"]) if "rank" in state else np.arange(n)
+        x = np.zeros((n, 3), np.float32)
+        v = np.zeros((n, 3), np.float32)
+        x[:, :d] = frame.position[order]
+        v[:, :d] = frame.velocity[order]
+        self.x, self.v = x, v
+        self.ids = np.ascontiguousarray(frame.ids[order], dtype=np.int32)
+        self.a = np.zeros((n, 3), np.float32)
+        self.rho = np.ascontiguousarray(frame.density[order], dtype=np.float32)
+        self.p = np.ascontiguousarray(frame.pressure[order], dtype=np.float32)
+        self.time = self.start_time = frame.time
+        if not resume:
+            self.initial_count = n
+            self.stats.particles = n
+            self._branch_pressure = (frame.ids, frame.pressure)  # in id order
+            return
+        for name in self.solver.carried:
+            if name in state:
+                setattr(self.solver, name, np.ascontiguousarray(state[name][order]))
+        self.solver.restore(state)
+        st = self.stats
+        self.start_time = state["start_time"]
+        self.last_dt = state["last_dt"]
+        self.initial_energy = state["initial_energy"]
+        self.body_work = state["body_work"]
+        st.wall_crossings = int(state["wall_crossings"])
+        st.wall_contacts = int(state["wall_contacts"])
+        st.max_density_error = state["max_density_error"]
+        st.max_mean_density_error = state["max_mean_density_error"]
+        st.particles_lost = int(state["particles_lost"])
+        self.elapsed_before = state["wall_time"]
+        st.particles = n
+        self.steps = st.steps = frame.step
+        self.next_frame = st.frames = frame.index + 1
 
     def probe_values(self) -> np.ndarray:
         """The scene's probes now: pressure (Pa) or free-surface height (m), in order."""
@@ -491,9 +588,13 @@ class Simulation:
         return values
 
     def frame_times(self) -> np.ndarray:
+        """The times of the run's frames: its start, then every 1 / output_rate after it
+        (on the grid from t = 0) up to the duration."""
         s = self.scene.simulation
         count = int(math.floor(s.duration * s.output_rate + 1e-9)) + 1
-        return np.arange(count) / s.output_rate
+        grid = np.arange(count) / s.output_rate
+        later = grid[grid > self.start_time + 1e-9 * max(1.0, self.start_time)]
+        return np.concatenate([[self.start_time], later]) if self.start_time > 0 else grid
 
     def run(
         self,
@@ -504,17 +605,20 @@ class Simulation:
         """Simulate the scene's duration, calling ``on_frame`` at every output frame and
         ``on_step`` after every time step (for progress displays).
 
-        Frame 0 is the initial state (its densities from a first density pass). Stops early,
+        Frame 0 is the initial state (its densities from a first density pass); a resumed
+        run (:meth:`continue_from`) goes on with the frame after its last. Stops early,
         with ``stats.status = "stopped"``, when ``should_stop()`` returns true. A blow-up raises
         :class:`SimulationBlowup` after the frames before it were handed out.
         """
         stats = self.stats
-        start = time.perf_counter()
+        start = time.perf_counter() - self.elapsed_before
         try:
-            if self.steps == 0:
+            if self.next_frame == 0:
                 self.compute_initial_density()
                 self.check_energy()  # the budget's start
-            for index, target in enumerate(self.frame_times()):
+            times = self.frame_times()
+            for index in range(self.next_frame, len(times)):
+                target = times[index]
                 while self.time < target - 1e-12 * max(1.0, target):
                     self.step(max_dt=target - self.time)
                     if on_step is not None:
@@ -531,6 +635,7 @@ class Simulation:
                 stats.simulated_time = self.time
                 stats.wall_time = time.perf_counter() - start
                 frame = self.frame(index)
+                self.next_frame = index + 1
                 self._since_frame = self._empty_tally()
                 if on_frame is not None:
                     on_frame(frame, self)
@@ -549,6 +654,12 @@ class Simulation:
             stats.wall_time = time.perf_counter() - start
 
     def compute_initial_density(self) -> None:
-        """Sort, find neighbours and compute densities (and pressures) of the current state."""
+        """Sort, find neighbours and compute densities (and pressures) of the current state;
+        a branch keeps its recorded pressure, from which its solver starts."""
         self.find_neighbours()
         self.solver.initial_density(self.material)
+        if self._branch_pressure is not None and self.solver.carried:
+            ids, recorded = self._branch_pressure
+            self.p[:] = recorded[np.searchsorted(ids, self.ids)]
+            self.solver.start_from(self.p)
+        self._branch_pressure = None

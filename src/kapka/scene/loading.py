@@ -49,7 +49,7 @@ def load_scene(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{label}: not valid TOML: {exc}") from None
-    for key, value in _parse_overrides(overrides, label):
+    for key, value in parse_overrides(overrides, label):
         _set_dotted(data, key, value, label)
     return scene_from_dict(data, label)
 
@@ -75,7 +75,8 @@ def _read_source(source: str | os.PathLike) -> tuple[str, str]:
     return builtin_scene_text(str(source)), str(source)
 
 
-def _parse_overrides(overrides, label) -> list[tuple[str, Any]]:
+def parse_overrides(overrides, label) -> list[tuple[str, Any]]:
+    """(dotted key, value) pairs of a dict or of ``KEY=VALUE`` strings (TOML values)."""
     if not overrides:
         return []
     if isinstance(overrides, dict):

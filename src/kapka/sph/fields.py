@@ -47,3 +47,27 @@ FRAME_FIELDS = (
         "density_error", "float64", 1, "", "average (rho - rho0)/rho0 per step since the last frame"
     ),
 )
+
+# What a continuation of the run needs beyond the published fields (``kapka simulate
+# --resume``): recorded with every frame, in the recording's ``state`` group.
+STATE_PARTICLE_FIELDS = (
+    Field(
+        "rank",
+        "int32",
+        1,
+        "",
+        "the particle's place in the simulation's memory order, restored by a continuation "
+        "so that its sums run in the same order",
+    ),
+)
+
+STATE_FRAME_FIELDS = (
+    Field("start_time", "float64", 1, "s", "simulated time the run (or its branch) started at"),
+    Field("last_dt", "float64", 1, "s", "the last time step before the frame"),
+    Field("initial_energy", "float64", 1, "J", "the energy budget's start"),
+    Field("body_work", "float64", 1, "J", "work of gravity along periodic axes so far"),
+    Field("wall_crossings", "int64", 1, "", "particle-steps a particle ended inside a solid"),
+    Field("wall_contacts", "int64", 1, "", "particle-steps the walls' contact stopped a particle"),
+    Field("max_density_error", "float64", 1, "", "largest density error so far"),
+    Field("max_mean_density_error", "float64", 1, "", "largest average density error so far"),
+)

@@ -13,7 +13,9 @@ A solver declares, as class attributes:
   from the scene's ``[name]`` table, or None;
 - ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
-- ``carried``: names of its per-particle arrays that must follow the particles when sorted.
+- ``carried``: names of its per-particle arrays that must follow the particles when sorted
+  (its warm start), recorded with every frame as the state a continuation restores;
+- ``state_values``: the per-frame numbers of that state (:meth:`state` and :meth:`restore`).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class Solver:
     frame_fields: ClassVar[tuple[Field, ...]] = ()
     particle_fields: ClassVar[tuple[Field, ...]] = ()
     carried: ClassVar[tuple[str, ...]] = ()
+    state_values: ClassVar[tuple[Field, ...]] = ()
 
     def __init__(self, sim, settings=None):
         self.sim = sim
@@ -47,6 +50,20 @@ class Solver:
     def step(self, mat: Material, max_dt: float | None) -> float:
         """Advance the particles by one step (at most ``max_dt``); return the step taken."""
         raise NotImplementedError
+
+    @classmethod
+    def state_fields(cls) -> tuple[Field, ...]:
+        """The per-particle state of a continuation: the carried arrays."""
+        return tuple(
+            Field(name, "float32", 1, "", f"{cls.name}'s carried {name}") for name in cls.carried
+        )
+
+    def state(self) -> dict[str, float]:
+        """The numbers of ``state_values`` now."""
+        return {}
+
+    def restore(self, values: dict[str, float]) -> None:
+        """Take back the numbers :meth:`state` gave."""
 
     def initial_density(self, mat: Material) -> None:
         """Densities (and pressures) of the state before the first step, for frame 0."""

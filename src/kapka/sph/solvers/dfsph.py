@@ -135,6 +135,13 @@ class DFSPH(IncompressibleSolver):
         Field("divergence_iterations", "float64", 1, "", "divergence solver iterations per step"),
     )
     carried = ("kappa_density", "kappa_divergence")
+    state_values = (
+        Field("solved_density", "float64", 1, "s", "the step the density kappa was made for"),
+        Field("solved_divergence", "float64", 1, "s", "the step the divergence kappa was made for"),
+        Field(
+            "step_limit", "float64", 1, "s", "step cap while recovering from a rejection (0: none)"
+        ),
+    )
 
     def __init__(self, sim, settings: DFSPHSettings):
         super().__init__(sim, settings)
@@ -144,6 +151,17 @@ class DFSPH(IncompressibleSolver):
         self.divergence_error = 0.0
         self.solved_at = {True: 0.0, False: 0.0}  # the step each solver's kappa was made for
         self._dt_limit: float | None = None  # step cap while recovering from a rejection
+
+    def state(self) -> dict[str, float]:
+        return {
+            "solved_density": self.solved_at[True],
+            "solved_divergence": self.solved_at[False],
+            "step_limit": self._dt_limit or 0.0,
+        }
+
+    def restore(self, values: dict[str, float]) -> None:
+        self.solved_at = {True: values["solved_density"], False: values["solved_divergence"]}
+        self._dt_limit = values["step_limit"] or None
 
     def start_from(self, pressure: np.ndarray) -> None:
         """The density solver's kappa, such that its first guess is p / rho0; the divergence

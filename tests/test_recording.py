@@ -53,7 +53,7 @@ def test_solvers_record_their_own_frame_columns(tmp_path, tiny_cube, solver, col
         extra = [c for c in rec.frame_columns if c.endswith("iterations")]
         assert len(extra) == columns
         assert rec.frame_table("iterations")[1:].min() >= 2  # at least two per step
-        assert set(rec.frame(-1).values) == {"density_error", *extra}
+        assert set(rec.frame(-1).values) == {"density_error", "particles_out", *extra}
         assert rec.frame(-1).pressure.shape == (216,)  # falling freely: pressure 0
         with pytest.raises(RecordingError, match="no frame column 'nothing'"):
             rec.frame_table("nothing")

@@ -548,6 +548,11 @@ def _print_summary(scene, stats, output: Path, wall: float) -> None:
         f"(largest average {100 * stats.max_mean_density_error:.3f}%)",
         f"  recording: {output} ({stats.frames} frames)",
     ]
+    if stats.particles_in or stats.particles_out:
+        lines.append(
+            f"  {stats.particles_in:,} particles came in through the inlets, "
+            f"{stats.particles_out:,} left through the outlets"
+        )
     if stats.wall_crossings:
         lines.append(f"  {stats.wall_crossings:,} times a particle ended a step inside a wall")
     if stats.wall_contacts:

@@ -24,7 +24,13 @@ from . import __version__
 from .files import atomic_output
 from .scene import Scene, SceneError, scene_from_dict
 from .simulation import Frame, RunStats
-from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, STATE_FRAME_FIELDS, STATE_PARTICLE_FIELDS
+from .sph.fields import (
+    FRAME_FIELDS,
+    PARTICLE_FIELDS,
+    RELEASE_FIELD,
+    STATE_FRAME_FIELDS,
+    STATE_PARTICLE_FIELDS,
+)
 from .sph.solvers import SOLVERS
 
 FORMAT_NAME = "kapka recording"
@@ -89,6 +95,8 @@ class RecordingWriter:
         self.particle_fields = PARTICLE_FIELDS + solver.particle_fields
         self.state_frame_fields = STATE_FRAME_FIELDS + solver.state_values
         self.state_particle_fields = STATE_PARTICLE_FIELDS + solver.state_fields()
+        if scene.inlets:
+            self.state_particle_fields += (RELEASE_FIELD,)
         for group, fields, rows in (
             (f.create_group("frames"), self.frame_fields, 1024),
             (f.create_group("particles"), self.particle_fields, chunk_rows),

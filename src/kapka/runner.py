@@ -100,7 +100,7 @@ def branched(scene: Scene, source: str | os.PathLike, index: int = -1) -> Simula
             raise RecordingError(
                 f"--frame {index}: {source} has {n} frames" + (f" (0 to {n - 1})" if n else "")
             )
-        frame = rec.frame(index)
+        frame = rec.frame(index, state=True)  # its inlets' layers, where it has them
         recorded = rec.scene
     label = f"{scene.source} (branched from {source})"
     if scene.dimension != recorded.dimension:

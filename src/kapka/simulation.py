@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .inlets import in_outlets, openings
 from .scene import Scene
 from .sph import probes
 from .sph.boundary import BOUNDARIES
@@ -80,6 +81,8 @@ class RunStats:
     simulated_time: float = 0.0
     wall_time: float = 0.0
     particles_lost: int = 0
+    particles_in: int = 0  # emitted by the inlets
+    particles_out: int = 0  # removed by the outlets
     wall_crossings: int = 0  # particle-steps a fluid particle ended inside a solid
     wall_contacts: int = 0  # particle-steps the walls' contact stopped a particle
     max_density_error: float = 0.0  # largest (rho_i - rho0)/rho0 of any particle at any step
@@ -192,6 +195,12 @@ class Simulation:
         )
         self._init_fluid()
         self.initial_count = self.particle_count
+        self.openings = openings(scene)  # the inlets (kapka.inlets)
+        self.next_id = self.particle_count  # the id of the next particle an inlet emits
+        self.inflow_energy = 0.0  # J the inlets' particles brought into the fluid
+        # the time each particle leaves its inlet's layers, moving with the fluid from then
+        self.release = np.zeros(self.particle_count)
+        self.outflow_energy = 0.0  # J the outlets' particles took out
         box_min, box_max = (np.array([*v, 0.0, 0.0][:3], float) for v in (c.min, c.max))
         self.box_min = box_min
         periodic = self.period > 0
@@ -244,8 +253,8 @@ class Simulation:
             vel = np.zeros_like(points)
             vel[:, :d] = block.velocity or [0.0] * d
             velocities.append(vel)
-        x = np.concatenate(blocks)
-        v = np.concatenate(velocities)
+        x = np.concatenate(blocks) if blocks else np.zeros((0, 3), np.float32)
+        v = np.concatenate(velocities) if blocks else np.zeros((0, 3), np.float32)
         keep = np.ones(x.shape[0], bool)
         for obstacle in scene.obstacles:
             keep &= ~inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
@@ -277,25 +286,93 @@ class Simulation:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
         self.stats.wall_crossings += self.particles_in_solids()
+        if self.scene.outlets:
+            out = in_outlets(self.x, self.scene)
+            if out.any():
+                self.stats.particles_out += int(out.sum())
+                self.outflow_energy += mechanical_energy(
+                    self.x[out], self.v[out], self.material.mass, self.head_gravity, self.floor
+                )
+                self._keep(~out)
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
-            lost = int((~inside).sum())
-            self.stats.particles_lost += lost
+            self.stats.particles_lost += int((~inside).sum())
             self._check_lost()
-            self.x, self.v, self.ids = self.x[inside], self.v[inside], self.ids[inside]
-            self.a = self.a[inside]
-            self.rho, self.p = self.rho[inside], self.p[inside]
+            self._keep(inside)
         x_sorted = np.empty_like(self.x)
         v_sorted = np.empty_like(self.v)
         gather_rows(self.x, order, x_sorted)
         gather_rows(self.v, order, v_sorted)
         self.x, self.v, self.ids = x_sorted, v_sorted, self.ids[order]
+        self.release = self.release[order]
         for name in self.solver.carried:
             values = getattr(self.solver, name)
-            if values.shape[0] == inside.shape[0]:
-                setattr(self.solver, name, values[inside][order])
+            if values.shape[0] == order.shape[0]:
+                setattr(self.solver, name, values[order])
         self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
         self.boundary.find_neighbours(self.x)
+
+    def _keep(self, keep: np.ndarray) -> None:
+        """Remove the particles not in the mask ``keep`` (the solver's carried arrays too)."""
+        n = keep.shape[0]
+        self.x, self.v, self.ids = self.x[keep], self.v[keep], self.ids[keep]
+        self.a, self.rho, self.p = self.a[keep], self.rho[keep], self.p[keep]
+        self.release = self.release[keep]
+        for name in self.solver.carried:
+            values = getattr(self.solver, name)
+            if values.shape[0] == n:
+                setattr(self.solver, name, values[keep])
+
+    def _emit(self, since: float) -> None:
+        """Append the layers the inlets emitted in (since, now] (kapka.inlets), at rest density
+        and zero pressure, the solver's carried arrays growing with zeros. A layer starts one
+        support radius h behind the opening and moves at its inlet's velocity, whatever the
+        forces on it, until it passes the opening (as DualSPHysics' inlet buffer): the fluid
+        ahead cannot push the next layer onto it, and leaves the opening at its velocity."""
+        new_x, new_v, release = [], [], []
+        fresh = self.steps == 1 and self.start_time == 0.0  # the first step of a new run
+        for opening in self.openings:
+            for t_k in opening.layers(since, self.time, fresh):
+                travelled = opening.speed * (self.time - t_k) - self.h
+                new_x.append(opening.points + travelled * opening.normal)
+                new_v.append(np.broadcast_to(opening.speed * opening.normal, opening.points.shape))
+                release.append(np.full(len(opening.points), t_k + self.h / opening.speed))
+        if not new_x:
+            return
+        x = np.concatenate(new_x).astype(np.float32)
+        v = np.concatenate(new_v).astype(np.float32)
+        self.release = np.concatenate([self.release, *release])
+        m, mat = x.shape[0], self.material
+        self.x, self.v = np.concatenate([self.x, x]), np.concatenate([self.v, v])
+        self.ids = np.concatenate(
+            [self.ids, np.arange(self.next_id, self.next_id + m, dtype=np.int32)]
+        )
+        self.a = np.concatenate([self.a, np.zeros((m, 3), np.float32)])
+        self.rho = np.concatenate([self.rho, np.full(m, mat.rest_density, np.float32)])
+        self.p = np.concatenate([self.p, np.zeros(m, np.float32)])
+        for name in self.solver.carried:
+            values = getattr(self.solver, name)
+            if values.shape[0] == self.particle_count - m:
+                setattr(self.solver, name, np.concatenate([values, np.zeros(m, values.dtype)]))
+        self.next_id += m
+        self.stats.particles_in += m
+
+    def _release(self, since: float) -> None:
+        """Count the energy of the particles their inlets let go of in (since, now] as
+        brought into the fluid."""
+        freed = (self.release > since) & (self.release <= self.time)
+        if freed.any():
+            self.inflow_energy += mechanical_energy(
+                self.x[freed], self.v[freed], self.material.mass, self.head_gravity, self.floor
+            )
+
+    def held_energy(self) -> float:
+        """Kinetic and gravitational energy (J) of the layers the inlets still move."""
+        held = self.release > self.time
+        mat = self.material
+        return mechanical_energy(
+            self.x[held], self.v[held], mat.mass, self.head_gravity, self.floor
+        )
 
     def particles_in_solids(self) -> int:
         """Fluid particles outside the container or inside an obstacle now."""
@@ -307,15 +384,22 @@ class Simulation:
         self.find_neighbours()
         self.phase("neighbours", t0)
         mat = self.material.with_gravity(self.gravity_at(self.time))
+        held = np.nonzero(self.release > self.time)[0]  # the inlets' layers (kapka.inlets)
+        x_held, v_held = self.x[held], self.v[held]
         dt = self.solver.step(mat, max_dt)
+        self.x[held], self.v[held] = x_held + dt * v_held, v_held
         self.stats.wall_contacts += self.boundary.keep_inside(self.x, self.v)
         if self.material.periodic:  # back through the opposite face; gravity's work along it
             wrap_positions(self.x, self.box_min, self.period)
             drive = np.where(self.period > 0, (mat.gravity_x, mat.gravity_y, mat.gravity_z), 0)
             self.body_work += dt * mat.mass * float(self.v.sum(axis=0, dtype=np.float64) @ drive)
+        before = self.time
         self.time += dt
         self.steps += 1
         self.last_dt = dt
+        if self.openings:
+            self._release(before)
+            self._emit(before)
         tally = self._since_frame
         tally["steps"] += 1
         for name, value in self.solver.diagnostics.items():
@@ -401,16 +485,18 @@ class Simulation:
         return mass * (self.scene.gravity_size * d + 0.5 * d * d)
 
     def check_energy(self) -> None:
-        """Stop when the fluid's energy exceeds its initial value by more than
-        ``simulation.max_energy_gain`` of it plus the resolution's band (the whole fluid one
-        particle diameter D higher, or creeping at D per second): a closed tank only loses
-        energy, so a gain is a blow-up in the making, such as spray filling the tank."""
+        """Stop when the fluid's energy, less what the inlets brought in and plus what the
+        outlets took out, exceeds its initial value by more than ``simulation.max_energy_gain``
+        of it and of the inflow's, plus the resolution's band (the whole fluid one particle
+        diameter D higher, or creeping at D per second): a closed tank only loses energy, so a
+        gain is a blow-up in the making, such as spray filling the tank."""
         start = self.initial_energy
-        now = self.energy()
+        now = self.energy() - self.held_energy() - self.inflow_energy + self.outflow_energy
         if start is None:
             self.initial_energy = now
             return
-        allowed = self.scene.simulation.max_energy_gain * abs(start) + self.energy_band()
+        base = abs(start) + abs(self.inflow_energy)  # the work of the inflows included
+        allowed = self.scene.simulation.max_energy_gain * base + self.energy_band()
         if allowed > 0.0 and now - start > allowed:
             self._blowup(
                 f"the fluid's energy rose from {start:.4g} J to {now:.4g} J, more than the "
@@ -421,7 +507,7 @@ class Simulation:
 
     def _check_lost(self) -> None:
         lost = self.stats.particles_lost
-        total = self.initial_count
+        total = self.initial_count + self.stats.particles_in
         bound = self.scene.simulation.max_lost
         if lost > bound * total:
             self._blowup(
@@ -478,7 +564,8 @@ class Simulation:
             time=self.time,
             step=self.steps,
             particles={f.name: state[f.name][order] for f in self.particle_fields},
-            values={name: total / steps for name, total in tally.items() if name != "steps"},
+            values={name: total / steps for name, total in tally.items() if name != "steps"}
+            | {"particles_out": self.stats.particles_out},
             probes=self.probe_values() if self.scene.probes else None,
             state=self.state(order),
         )
@@ -505,10 +592,16 @@ class Simulation:
             "wall_contacts": st.wall_contacts,
             "max_density_error": st.max_density_error,
             "max_mean_density_error": st.max_mean_density_error,
+            "next_id": self.next_id,
+            "particles_in": st.particles_in,
+            "inflow_energy": self.inflow_energy,
+            "outflow_energy": self.outflow_energy,
             **self.solver.state(),
         }
         rank = np.arange(self.particle_count, dtype=np.int32)
         arrays = {"rank": rank}
+        if self.scene.inlets:
+            arrays["release"] = self.release
         for name in self.solver.carried:
             carried = getattr(self.solver, name)
             if carried.shape[0] != self.particle_count:  # not made yet: it starts at zero
@@ -538,9 +631,11 @@ class Simulation:
         self.a = np.zeros((n, 3), np.float32)
         self.rho = np.ascontiguousarray(frame.density[order], dtype=np.float32)
         self.p = np.ascontiguousarray(frame.pressure[order], dtype=np.float32)
+        self.release = state["release"][order] if "release" in state else np.zeros(n)
         self.time = self.start_time = frame.time
         if not resume:
             self.initial_count = n
+            self.next_id = int(frame.ids.max()) + 1 if n else 0
             self.stats.particles = n
             self._branch_pressure = (frame.ids, frame.pressure)  # in id order
             return
@@ -558,6 +653,11 @@ class Simulation:
         st.max_density_error = state["max_density_error"]
         st.max_mean_density_error = state["max_mean_density_error"]
         st.particles_lost = int(state["particles_lost"])
+        st.particles_out = int(frame.values.get("particles_out", 0))
+        self.next_id = int(state["next_id"])
+        st.particles_in = int(state["particles_in"])
+        self.inflow_energy = state["inflow_energy"]
+        self.outflow_energy = state["outflow_energy"]
         self.elapsed_before = state["wall_time"]
         st.particles = n
         self.steps = st.steps = frame.step

@@ -61,6 +61,31 @@ class FluidBlock:
 
 
 @dataclass
+class Inlet:
+    """An opening that emits fluid at a velocity normal to it (kapka.inlets)."""
+
+    shape: str = setting(
+        "rectangle", "", "rectangle (a segment in 2D) or disc", choices=("rectangle", "disc")
+    )
+    centre: list[float] = setting([0.0, 0.0, 0.0], "m", "centre of the opening")
+    width: float = setting(
+        0.1,
+        "m",
+        "a rectangle's side (the segment's length in 2D), a disc's diameter",
+        low=0.0,
+        low_open=True,
+    )
+    height: float | None = setting(
+        None, "m", "a rectangle's other side in 3D (default: width)", low=0.0, low_open=True
+    )
+    velocity: list[float] = setting(
+        [0.0, -1.0, 0.0], "m/s", "velocity of the fluid through the opening, normal to it"
+    )
+    start: float = setting(0.0, "s", "time the inlet opens", low=0.0)
+    stop: float | None = setting(None, "s", "time it closes (default: never)", low=0.0)
+
+
+@dataclass
 class Probe:
     """A measuring point recorded every frame (kapka probes FILE prints them)."""
 
@@ -190,6 +215,8 @@ class Scene:
     container: Container = field(default_factory=Container)
     blocks: list[FluidBlock] = field(default_factory=list)
     obstacles: list[Box] = field(default_factory=list)
+    inlets: list[Inlet] = field(default_factory=list)
+    outlets: list[Box] = field(default_factory=list)  # particles entering one are removed
     probes: list[Probe] = field(default_factory=list)
     # the solvers' tables ([dfsph], ...), filled from the registry
     solvers: dict[str, Any] = field(

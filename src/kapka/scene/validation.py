@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from .schema import Scene, SceneError
 
 # Rough memory one fluid particle needs while simulating: state, sort buffers and its neighbour
@@ -29,9 +31,15 @@ def check_scene(scene: Scene, label: str) -> None:
     for i, probe in enumerate(scene.probes):
         _check_length(probe.at, d, label, f"probes.{i}.at")
     _check_periodic(scene, label)
-    if not scene.blocks:
-        raise SceneError(f"{label}: blocks: the scene has no fluid (add a [[blocks]] table)")
+    if not scene.blocks and not scene.inlets:
+        raise SceneError(
+            f"{label}: blocks: the scene has no fluid (add a [[blocks]] or an [[inlets]] table)"
+        )
     c = scene.container
+    for i, box in enumerate(scene.outlets):
+        _check_box(box.min, box.max, d, label, f"outlets.{i}")
+    for i, inlet in enumerate(scene.inlets):
+        _check_inlet(scene, inlet, label, f"inlets.{i}")
     for i, block in enumerate(scene.blocks):
         where = f"blocks.{i}"
         if (block.max is None) == (block.count is None):
@@ -61,6 +69,35 @@ def check_scene(scene: Scene, label: str) -> None:
             f"{needed / 1e9:.3g} GB of memory, but only {available / 1e9:.3g} GB are available "
             f"(increase fluid.particle_radius or shrink the blocks)"
         )
+
+
+def _check_inlet(scene: Scene, inlet, label: str, where: str) -> None:
+    """An inlet has a velocity and its opening lies inside the container."""
+    from ..inlets import openings  # here: kapka.inlets imports the scene package
+
+    d = scene.dimension
+    _check_length(inlet.centre, d, label, where + ".centre")
+    _check_length(inlet.velocity, d, label, where + ".velocity")
+    if not any(inlet.velocity):
+        raise SceneError(f"{label}: {where}.velocity: an inlet needs a velocity, got zero")
+    if d == 2 and inlet.shape == "disc":
+        raise SceneError(f"{label}: {where}.shape: a 2D inlet is a segment (rectangle), not a disc")
+    if inlet.stop is not None and inlet.stop <= inlet.start:
+        raise SceneError(
+            f"{label}: {where}.stop: {inlet.stop:g} s must come after start = {inlet.start:g} s"
+        )
+    c = scene.container
+    opening = openings(scene)[int(where.rsplit(".", 1)[1])]
+    behind = opening.points - scene.support_radius * opening.normal  # where its layers start
+    points = np.concatenate([opening.points, behind])[:, :d]
+    for axis in range(d):
+        if points[:, axis].min() < c.min[axis] or points[:, axis].max() > c.max[axis]:
+            raise SceneError(
+                f"{label}: {where}: the opening (centre [{_fmt(inlet.centre)}], width "
+                f"{inlet.width:g} m) or the support radius behind it, where its layers start, "
+                f"reaches outside the container [{_fmt(c.min)}]..[{_fmt(c.max)}] along "
+                f"{'xyz'[axis]}"
+            )
 
 
 def _check_periodic(scene: Scene, label: str) -> None:

@@ -43,6 +43,7 @@ FRAME_FIELDS = (
     Field("offset", "int64", 1, "", "first row of the frame in the particle arrays"),
     Field("count", "int64", 1, "", "particles in the frame"),
     Field("particles_lost", "int64", 1, "", "particles removed so far (left the domain)"),
+    Field("particles_out", "int64", 1, "", "particles the outlets removed so far"),
     Field(
         "density_error", "float64", 1, "", "average (rho - rho0)/rho0 per step since the last frame"
     ),
@@ -61,6 +62,9 @@ STATE_PARTICLE_FIELDS = (
     ),
 )
 
+# a scene with inlets: when each particle leaves its inlet's layers (kapka.inlets)
+RELEASE_FIELD = Field("release", "float64", 1, "s", "time its inlet lets the particle go (0: free)")
+
 STATE_FRAME_FIELDS = (
     Field("start_time", "float64", 1, "s", "simulated time the run (or its branch) started at"),
     Field("last_dt", "float64", 1, "s", "the last time step before the frame"),
@@ -70,4 +74,8 @@ STATE_FRAME_FIELDS = (
     Field("wall_contacts", "int64", 1, "", "particle-steps the walls' contact stopped a particle"),
     Field("max_density_error", "float64", 1, "", "largest density error so far"),
     Field("max_mean_density_error", "float64", 1, "", "largest average density error so far"),
+    Field("next_id", "int64", 1, "", "the id of the next particle an inlet emits"),
+    Field("particles_in", "int64", 1, "", "particles the inlets emitted so far"),
+    Field("inflow_energy", "float64", 1, "J", "energy the inlets' particles brought in"),
+    Field("outflow_energy", "float64", 1, "J", "energy the outlets' particles took out"),
 )

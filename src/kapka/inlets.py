@@ -1,0 +1,104 @@
+"""Inlets and outlets: fluid that enters and leaves a run (scene tables ``[[inlets]]`` and
+``[[outlets]]``), as SPlisHSPlasH's emitters and DualSPHysics' inlet and outlet zones do.
+
+An inlet is an opening (a rectangle, in 2D a segment, or a disc) normal to its velocity v.
+It emits the points of its opening on the particles' lattice (spacing D) as one layer each
+time the fluid has moved one spacing: layer k starts one support radius h behind the opening
+at t_k = start + k D / |v| (t_k < stop) and joins the run at the end of the step that passes
+it, moved by |v| (t - t_k) along the normal, so that consecutive layers lie D apart and the
+emission is a function of time alone (a resumed run emits the same layers). Until it passes
+the opening a layer moves at v whatever the forces on it (kapka.simulation.Simulation._emit),
+as the fluid in a nozzle: the fluid ahead cannot push it back onto the next layer (which
+emitting into the free jet did, pumping energy into it), and it leaves the opening at v. The
+volume flow rate is Q = N D^(d-1) |v|, N points to a layer (the opening's area on the
+lattice); the mass flow rate is rho0 Q V / D^d, V the particles' volume
+(kapka.simulation.particle_volume).
+
+An outlet is a box: a particle whose centre lies inside it at the start of a step leaves the
+run, counted as ``particles_out`` apart from the particles lost through walls.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import Scene
+from .sph.boundary.sampling import inside_box
+
+
+@dataclass
+class Opening:
+    """One inlet on the lattice: its points (N, 3), unit normal, speed and open times."""
+
+    points: np.ndarray
+    normal: np.ndarray
+    speed: float
+    start: float
+    stop: float
+    spacing: float
+    dimension: int
+
+    @property
+    def interval(self) -> float:
+        """Time between two layers, D / |v| (s)."""
+        return self.spacing / self.speed
+
+    def last_layer(self, t: float) -> int:
+        """k of the last layer with t_k <= t (-1 before the first)."""
+        return max(math.floor((t - self.start) / self.interval + 1e-9), -1)
+
+    def layers(self, since: float, until: float, with_since: bool) -> np.ndarray:
+        """Times t_k of the layers emitted in (since, until], and at ``since`` itself when
+        ``with_since`` (the start of a new run)."""
+        first = max(self.last_layer(since) + (0 if with_since else 1), 0)
+        t = self.start + np.arange(first, self.last_layer(until) + 1) * self.interval
+        return t[t < self.stop]
+
+    @property
+    def flow_rate(self) -> float:
+        """Q = N D^(d-1) |v| (m^3/s, m^2/s in 2D)."""
+        return self.points.shape[0] * self.spacing ** (self.dimension - 1) * self.speed
+
+
+def opening_axes(normal: np.ndarray, dimension: int) -> list[np.ndarray]:
+    """Unit vectors spanning the opening's plane (one in 2D, two in 3D)."""
+    if dimension == 2:
+        return [np.array([-normal[1], normal[0], 0.0])]
+    helper = np.array([0.0, 1.0, 0.0]) if abs(normal[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    return [u, np.cross(normal, u)]
+
+
+def openings(scene: Scene) -> list[Opening]:
+    """The scene's inlets on its lattice."""
+    d, spacing = scene.dimension, scene.spacing
+    out = []
+    for inlet in scene.inlets:
+        velocity = np.array([*inlet.velocity, 0.0, 0.0][:3], float)
+        speed = float(np.linalg.norm(velocity))
+        normal = velocity / speed
+        axes = opening_axes(normal, d)
+        sides = [inlet.width] if d == 2 else [inlet.width, inlet.height or inlet.width]
+        counts = [max(1, round(side / spacing)) for side in sides]
+        grids = np.meshgrid(*[(np.arange(n) - (n - 1) / 2) * spacing for n in counts])
+        offsets = np.stack([g.ravel() for g in grids], axis=1)
+        if inlet.shape == "disc":
+            radius = inlet.width / 2
+            offsets = offsets[np.hypot(*offsets.T) <= radius + 1e-9 * radius]
+        centre = np.array([*inlet.centre, 0.0, 0.0][:3], float)
+        points = centre + offsets @ np.array(axes)
+        stop = math.inf if inlet.stop is None else inlet.stop
+        out.append(Opening(points, normal, speed, inlet.start, stop, spacing, d))
+    return out
+
+
+def in_outlets(x: np.ndarray, scene: Scene) -> np.ndarray:
+    """Which of the positions (n, 3) lie inside an outlet."""
+    inside = np.zeros(x.shape[0], bool)
+    for box in scene.outlets:
+        inside |= inside_box(x, box.min, box.max)
+    return inside

@@ -272,3 +272,31 @@ def test_player_follows_a_recording_being_written(serve, page, tmp_path):
     finally:
         writer.terminate()
         writer.wait(timeout=30)
+
+
+def test_player_shows_a_recording_whose_particle_count_changes(serve, page, tmp_path):
+    """An inlet's run starts without particles and grows (issue 12): the player steps
+    through it, from the empty first frame to the jet, and draws the jet."""
+    scene = kapka.load_scene(
+        "dam_break_2d",
+        {
+            "blocks": [],
+            "container.max": [0.3, 0.4],
+            "simulation.duration": 0.2,
+            "simulation.output_rate": 50,
+            "simulation.solver": "dfsph",
+            "inlets": [{"centre": [0.03, 0.3], "width": 0.02, "velocity": [1.0, 0.0]}],
+            "outlets": [{"min": [0.0, 0.0], "max": [0.3, 0.03]}],
+        },
+    )
+    kapka.simulate(scene, tmp_path / "jet.nk")
+    with kapka.Recording.open(tmp_path / "jet.nk") as rec:
+        counts = rec.frame_table("count")
+    assert counts[0] == 0 and len(set(counts)) > 5
+    open_gui(page, serve("play", str(tmp_path / "jet.nk")))
+    page.get_by_text(re.compile(r"^Frame 0 / 10")).wait_for()
+    page.get_by_role("button", name="+5", exact=True).click()
+    page.get_by_text(re.compile(r"^Frame 5 / 10")).wait_for()
+    page.get_by_role("button", name="+5", exact=True).click()
+    page.get_by_text(re.compile(r"^Frame 10 / 10")).wait_for()
+    view_is_not_blank(page, "play_jet")

@@ -96,6 +96,25 @@ def openings(scene: Scene) -> list[Opening]:
     return out
 
 
+def outline(scene: Scene, index: int, sides: int = 32) -> np.ndarray:
+    """The rim of inlet ``index`` as line segments (k, 2, 3), for the GUI and the renderer."""
+    inlet, d = scene.inlets[index], scene.dimension
+    velocity = np.array([*inlet.velocity, 0.0, 0.0][:3], float)
+    axes = opening_axes(velocity / np.linalg.norm(velocity), d)
+    centre = np.array([*inlet.centre, 0.0, 0.0][:3], float)
+    if d == 2:
+        ends = centre + np.outer([-0.5, 0.5], axes[0]) * inlet.width
+        return ends[None].astype(np.float32)
+    if inlet.shape == "disc":
+        angle = np.linspace(0.0, 2.0 * math.pi, sides + 1)
+        rim = np.stack([np.cos(angle), np.sin(angle)], axis=1) * inlet.width / 2
+    else:
+        half = np.array([inlet.width, inlet.height or inlet.width]) / 2
+        rim = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * half
+    points = centre + rim @ np.array(axes)
+    return np.stack([points[:-1], points[1:]], axis=1).astype(np.float32)
+
+
 def in_outlets(x: np.ndarray, scene: Scene) -> np.ndarray:
     """Which of the positions (n, 3) lie inside an outlet."""
     inside = np.zeros(x.shape[0], bool)

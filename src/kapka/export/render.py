@@ -92,6 +92,8 @@ class Renderer:
         renderer.AddActor(_box_actor(lower, upper, solid=False))
         for box in scene.obstacles:
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=True))
+        for box in scene.outlets:  # drawn as the container: an outlet is open space
+            renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=False))
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 

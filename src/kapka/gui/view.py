@@ -9,6 +9,7 @@ import viser
 
 from ..colours import UNITS, VIRIDIS, WATER, colour_map
 from ..geometry import box_corners, to_3d
+from ..inlets import outline
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
@@ -56,6 +57,14 @@ class FluidView:
         self.server.scene.add_line_segments(
             "/walls", np.concatenate(edges), colors=(90, 90, 90), line_width=1.5
         )
+        openings = [box_edges(o.min, o.max) for o in scene.outlets]
+        openings += [outline(scene, i) for i in range(len(scene.inlets))]
+        if openings:  # the inlets' rims and the outlets' boxes, in the fluid's blue
+            self.server.scene.add_line_segments(
+                "/openings", np.concatenate(openings), colors=(40, 110, 200), line_width=2.0
+            )
+        else:
+            self.server.scene.remove_by_name("/openings")
         self._point_size = 2.0 * scene.fluid.particle_radius
         centre = (to_3d(scene.container.min) + to_3d(scene.container.max)) / 2
         size = float(np.max(np.asarray(scene.container.max) - np.asarray(scene.container.min)))
@@ -72,8 +81,10 @@ class FluidView:
         """Point a client's camera at the scene."""
         if not hasattr(self, "target"):
             return
-        client.camera.look_at = self.target
+        client.camera.up_direction = (0.0, 1.0, 0.0)  # y is up in kapka, as in its scenes
+        # viser moves look_at along with the position: the position first, then the target
         client.camera.position = self.target + self.camera_offset
+        client.camera.look_at = self.target
 
     def show(
         self,

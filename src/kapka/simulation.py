@@ -13,10 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import meshes
 from .inlets import in_outlets, openings
 from .scene import Scene
 from .sph import probes
 from .sph.boundary import BOUNDARIES
+from .sph.boundary.akinci2012 import Akinci2012
+from .sph.boundary.combined import Combined
 from .sph.boundary.sampling import count_in_solids, inside_box, obstacle_corners
 from .sph.fields import (
     FRAME_FIELDS,
@@ -211,7 +214,7 @@ class Simulation:
         self._solids = (
             np.where(periodic, -np.inf, box_min),
             np.where(periodic, np.inf, box_max),
-            obstacle_corners(scene.obstacles),
+            obstacle_corners(scene.boxes),
             d,
         )
         self.initial_energy: float | None = None  # set with the first densities
@@ -223,8 +226,14 @@ class Simulation:
         self.boundary = BOUNDARIES[scene.walls.method](
             scene, self.geometry, self.material, diameter
         )
+        has_meshes = scene.container.mesh is not None or scene.solid_meshes
+        if has_meshes and scene.walls.method == "koschier2017":  # the meshes as particles
+            particles = Akinci2012(scene, self.geometry, self.material, diameter, boxes=False)
+            self.boundary = Combined(self.boundary, particles)
         solver = SOLVERS[scene.simulation.solver]
         self.solver = solver(self, scene.solver_settings(solver.name))
+        if has_meshes:  # the fluid keeps its distance from the meshes
+            self._clear_of_meshes(meshes.CLEARANCE * diameter)
         self.speed_limit, self._speed_limit_meaning = self.solver.speed_limit()
         self.nbr = np.empty((0, 1), np.int32)  # fluid neighbours of this step
         self.count = np.zeros(0, np.int32)
@@ -247,8 +256,11 @@ class Simulation:
         spacing = scene.spacing
         blocks, velocities = [], []
         for block in scene.blocks:
-            lower, upper = scene.block_corners(block)
-            points = lattice(lower, upper, spacing, block.count)
+            if block.mesh is not None:
+                points = meshes.fill(meshes.placed(block, True), spacing)
+            else:
+                lower, upper = scene.block_corners(block)
+                points = lattice(lower, upper, spacing, block.count)
             blocks.append(points)
             vel = np.zeros_like(points)
             vel[:, :d] = block.velocity or [0.0] * d
@@ -256,8 +268,14 @@ class Simulation:
         x = np.concatenate(blocks) if blocks else np.zeros((0, 3), np.float32)
         v = np.concatenate(velocities) if blocks else np.zeros((0, 3), np.float32)
         keep = np.ones(x.shape[0], bool)
-        for obstacle in scene.obstacles:
+        for obstacle in scene.boxes:
             keep &= ~inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
+        for obstacle in scene.solid_meshes:
+            keep &= ~meshes.inside(meshes.placed(obstacle, True), x)
+        if scene.container.mesh is not None:  # a closed container mesh holds the fluid
+            container = meshes.placed(scene.container, False)
+            if container.is_watertight:
+                keep &= meshes.inside(container, x)
         self.x = np.ascontiguousarray(x[keep])
         self.v = np.ascontiguousarray(v[keep])
         self.ids = np.arange(self.x.shape[0], dtype=np.int32)
@@ -311,6 +329,18 @@ class Simulation:
                 setattr(self.solver, name, values[order])
         self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
         self.boundary.find_neighbours(self.x)
+
+    def _clear_of_meshes(self, distance: float) -> None:
+        """Remove the fluid particles closer than ``distance`` to a mesh's surface."""
+        scene, keep = self.scene, np.ones(self.particle_count, bool)
+        items = [(o, True) for o in scene.solid_meshes]
+        if scene.container.mesh is not None:
+            items.append((scene.container, False))
+        for item, closed in items:
+            keep &= ~meshes.near_surface(meshes.placed(item, closed), self.x, distance)
+        self._keep(keep)
+        self.initial_count = self.next_id = self.particle_count
+        self.ids = np.arange(self.particle_count, dtype=np.int32)
 
     def _keep(self, keep: np.ndarray) -> None:
         """Remove the particles not in the mask ``keep`` (the solver's carried arrays too)."""

@@ -90,7 +90,7 @@ class Renderer:
         window.SetSize(view.width, view.height)
         window.AddRenderer(renderer)
         renderer.AddActor(_box_actor(lower, upper, solid=False))
-        for box in scene.obstacles:
+        for box in scene.boxes:
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=True))
         for box in scene.outlets:  # drawn as the container: an outlet is open space
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=False))

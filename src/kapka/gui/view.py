@@ -53,7 +53,7 @@ class FluidView:
         start new colour ranges."""
         self.reset_colours()
         edges = [box_edges(scene.container.min, scene.container.max)]
-        edges += [box_edges(o.min, o.max) for o in scene.obstacles]
+        edges += [box_edges(o.min, o.max) for o in scene.boxes]
         self.server.scene.add_line_segments(
             "/walls", np.concatenate(edges), colors=(90, 90, 90), line_width=1.5
         )

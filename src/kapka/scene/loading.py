@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
+from ..meshes import resolve
 from .schema import Scene, SceneError, solver_sections
 from .validation import check_scene
 
@@ -51,12 +52,17 @@ def load_scene(
         raise SceneError(f"{label}: not valid TOML: {exc}") from None
     for key, value in parse_overrides(overrides, label):
         _set_dotted(data, key, value, label)
-    return scene_from_dict(data, label)
+    path = Path(source)
+    return scene_from_dict(data, label, path.parent if path.suffix == ".toml" else None)
 
 
-def scene_from_dict(data: dict, label: str = "<scene>") -> Scene:
+def scene_from_dict(data: dict, label: str = "<scene>", folder: Path | None = None) -> Scene:
+    """The scene of TOML data, checked; its mesh files are found relative to ``folder``."""
     scene = _build(Scene, data, label, "")
     scene.source = label
+    for item in [scene.container, *scene.obstacles, *scene.blocks]:
+        if item.mesh is not None:
+            item.mesh = resolve(item.mesh, folder)
     check_scene(scene, label)
     return scene
 

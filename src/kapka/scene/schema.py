@@ -39,8 +39,23 @@ class Box:
 
 
 @dataclass
-class Container(Box):
-    """The box that holds the fluid: walls on every face but those of its periodic axes."""
+class MeshPlacement:
+    """A mesh file placed in the scene (kapka.meshes): scaled, rotated, then moved."""
+
+    mesh: str | None = setting(
+        None, "", "an OBJ, STL or PLY file, or a built-in mesh: cylinder, ramp, blob"
+    )
+    scale: float = setting(1.0, "", "the mesh's scale factor", low=0.0, low_open=True)
+    rotate: list[float] = setting(
+        [0.0, 0.0, 0.0], "deg", "rotation about x, then y, then z (after scaling)"
+    )
+    translate: list[float] = setting([0.0, 0.0, 0.0], "m", "shift (after rotating)")
+
+
+@dataclass
+class Container(Box, MeshPlacement):
+    """The box that holds the fluid: walls on every face but those of its periodic axes, and
+    a mesh's wall inside it (a cylinder, a bowl) where ``mesh`` is given."""
 
     periodic: list[str] = setting(
         [],
@@ -51,13 +66,22 @@ class Container(Box):
 
 
 @dataclass
-class FluidBlock:
-    """A block of fluid particles on a regular lattice of the fluid's spacing."""
+class FluidBlock(MeshPlacement):
+    """A block of fluid particles on a regular lattice of the fluid's spacing: a box, or the
+    inside of a closed mesh."""
 
     min: list[float] = setting([0.0, 0.0, 0.0], "m", "lower corner of the block")
     max: list[float] | None = setting(None, "m", "upper corner (or give count instead)")
     count: list[int] | None = setting(None, "", "particles along each axis (instead of max)")
     velocity: list[float] | None = setting(None, "m/s", "initial velocity (default at rest)")
+
+
+@dataclass
+class Obstacle(MeshPlacement):
+    """A solid inside the container: a box (min, max) or a closed mesh."""
+
+    min: list[float] | None = setting(None, "m", "lower corner of a box")
+    max: list[float] | None = setting(None, "m", "upper corner of a box")
 
 
 @dataclass
@@ -214,7 +238,7 @@ class Scene:
     walls: Walls = field(default_factory=Walls)
     container: Container = field(default_factory=Container)
     blocks: list[FluidBlock] = field(default_factory=list)
-    obstacles: list[Box] = field(default_factory=list)
+    obstacles: list[Obstacle] = field(default_factory=list)
     inlets: list[Inlet] = field(default_factory=list)
     outlets: list[Box] = field(default_factory=list)  # particles entering one are removed
     probes: list[Probe] = field(default_factory=list)
@@ -252,6 +276,16 @@ class Scene:
             for g, lo, hi in zip(self.gravity_vector[: self.dimension], c.min, c.max, strict=True)
         )
 
+    @property
+    def boxes(self) -> list[Obstacle]:
+        """The obstacles that are boxes."""
+        return [o for o in self.obstacles if o.mesh is None]
+
+    @property
+    def solid_meshes(self) -> list[Obstacle]:
+        """The obstacles that are meshes."""
+        return [o for o in self.obstacles if o.mesh is not None]
+
     def probe_names(self) -> list[str]:
         """Column names of the probes: their name, else kind and number."""
         return [p.name or f"{p.kind}_{i}" for i, p in enumerate(self.probes)]
@@ -275,6 +309,8 @@ class Scene:
     def fluid_particle_estimate(self) -> int:
         total = 0
         for block in self.blocks:
+            if block.mesh is not None:  # at most its container's worth
+                continue
             lower, upper = self.block_corners(block)
             total += math.prod(
                 max(1, math.floor((hi - lo) / self.spacing + 1e-6))

@@ -24,9 +24,12 @@ def check_scene(scene: Scene, label: str) -> None:
             f"{label}: gravity: must be at least 0, got {scene.gravity:g} (a number is the "
             "size along -y; give a vector for another direction)"
         )
+    _check_meshes(scene, label)
     for name, box in [("container", scene.container)] + [
-        (f"obstacles.{i}", b) for i, b in enumerate(scene.obstacles)
+        (f"obstacles.{i}", b) for i, b in enumerate(scene.obstacles) if b.mesh is None
     ]:
+        if box.min is None or box.max is None:
+            raise SceneError(f"{label}: {name}: give min and max (a box) or a mesh")
         _check_box(box.min, box.max, d, label, name)
     for i, probe in enumerate(scene.probes):
         _check_length(probe.at, d, label, f"probes.{i}.at")
@@ -42,6 +45,12 @@ def check_scene(scene: Scene, label: str) -> None:
         _check_inlet(scene, inlet, label, f"inlets.{i}")
     for i, block in enumerate(scene.blocks):
         where = f"blocks.{i}"
+        if block.mesh is not None:
+            if block.max is not None or block.count is not None:
+                raise SceneError(f"{label}: {where}: a mesh block takes no max or count")
+            if block.velocity is not None:
+                _check_length(block.velocity, d, label, where + ".velocity")
+            continue
         if (block.max is None) == (block.count is None):
             raise SceneError(
                 f"{label}: {where}: give either max or count, not "
@@ -69,6 +78,27 @@ def check_scene(scene: Scene, label: str) -> None:
             f"{needed / 1e9:.3g} GB of memory, but only {available / 1e9:.3g} GB are available "
             f"(increase fluid.particle_radius or shrink the blocks)"
         )
+
+
+def _check_meshes(scene: Scene, label: str) -> None:
+    """Meshes in a 3D scene only, each file readable, closed where it must be, placed with
+    3 components."""
+    from ..meshes import MeshError, placed  # here: kapka.meshes needs trimesh
+
+    items = [("container", scene.container, False)]
+    items += [(f"obstacles.{i}", o, True) for i, o in enumerate(scene.obstacles)]
+    items += [(f"blocks.{i}", b, True) for i, b in enumerate(scene.blocks)]
+    for where, item, closed in items:
+        if item.mesh is None:
+            continue
+        if scene.dimension != 3:
+            raise SceneError(f"{label}: {where}.mesh: meshes need a 3D scene")
+        _check_length(item.rotate, 3, label, where + ".rotate")
+        _check_length(item.translate, 3, label, where + ".translate")
+        try:
+            placed(item, closed)
+        except MeshError as exc:
+            raise SceneError(f"{label}: {where}.mesh: {exc}") from None
 
 
 def _check_inlet(scene: Scene, inlet, label: str, where: str) -> None:

@@ -97,7 +97,7 @@ def solid_at(scene, points: np.ndarray) -> np.ndarray:
     """True for the points outside the container or inside an obstacle (the scene's solids)."""
     c = scene.container
     solid = ~inside_box(points, c.min, c.max)
-    for obstacle in scene.obstacles:
+    for obstacle in scene.boxes:
         solid |= inside_box(points, obstacle.min, obstacle.max)
     return solid
 

@@ -32,17 +32,23 @@ from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid
 
 
 class Akinci2012:
-    """Boundary particles of the container and the obstacles, with their volumes."""
+    """Boundary particles of the container and the obstacles, with their volumes; with
+    ``boxes`` false those of the scene's meshes only (kapka.meshes; the density map's
+    partner in kapka.sph.boundary.combined)."""
 
     title = "boundary particles, Akinci et al. 2012"
     label = "Akinci particles"  # in benchmark rows
 
-    def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
+    def __init__(
+        self, scene, geometry: GridGeometry, material: Material, diameter: float, boxes=True
+    ):
         layers = scene.walls.layers
         c = scene.container
-        parts = [container_walls(c.min, c.max, diameter, layers)]
-        for obstacle in scene.obstacles:
-            parts.append(solid_box(obstacle.min, obstacle.max, diameter, layers))
+        parts = [mesh_walls(scene, diameter, layers)]
+        if boxes:
+            parts.append(container_walls(c.min, c.max, diameter, layers))
+            for obstacle in scene.boxes:
+                parts.append(solid_box(obstacle.min, obstacle.max, diameter, layers))
         points = np.concatenate(parts)
         self.h, self.sigma = material.h, material.sigma
         self.search = NeighbourSearch(geometry, material.h)
@@ -95,6 +101,20 @@ class Akinci2012:
         only."""
         args = (self.x, self.volume, self.nbr, self.count, self.near)
         wall_forces(x, v, rho, p, *args, mat, out)
+
+
+def mesh_walls(scene, diameter: float, layers: int) -> np.ndarray:
+    """The boundary particles of the scene's mesh obstacles (behind their surface) and of its
+    container's mesh (in front of it), kapka.meshes; (n, 3)."""
+    from ...meshes import placed, wall_particles
+
+    parts = [np.zeros((0, 3), np.float32)]
+    for obstacle in scene.solid_meshes:
+        parts.append(wall_particles(placed(obstacle, True), diameter, layers, outward=False))
+    if scene.container.mesh is not None:
+        mesh = placed(scene.container, False)
+        parts.append(wall_particles(mesh, diameter, layers, outward=True))
+    return np.concatenate(parts)
 
 
 @njit(cache=True, parallel=True, fastmath=True)

@@ -75,7 +75,7 @@ class Koschier2017:
         for axis in c.periodic:  # no faces along a periodic axis
             a = "xyz".index(axis)
             self.container[0][a], self.container[1][a] = -np.inf, np.inf
-        self.obstacles = obstacle_corners(scene.obstacles)
+        self.obstacles = obstacle_corners(scene.boxes)
         # the solids as the kernel sees them: every surface ``offset`` behind the real one,
         # except where an obstacle stands on the container's walls
         lower, upper = self.container[0] - offset, self.container[1] + offset

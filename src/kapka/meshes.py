@@ -1,0 +1,169 @@
+"""Geometry from mesh files: OBJ, STL or PLY, read with trimesh (3D scenes).
+
+A scene places a mesh (``mesh``, with ``scale``, then ``rotate`` in degrees about x, y and z,
+then ``translate``) as an obstacle, as the container's wall or as a block of fluid. Its
+walls are boundary particles (Akinci et al. 2012, kapka.sph.boundary.akinci2012) sampled on
+the surface at the fluid's spacing D, in ``walls.layers`` layers D apart: behind the surface
+of an obstacle (inside it; the mesh must be closed), in front of it for the container's
+wall (outside it, so the fluid rests on the mesh's own surface; the mesh may be open, as a
+bowl, its faces' normals pointing away from the fluid). A block fills the lattice points
+inside a closed mesh. The built-in meshes (``cylinder``, ``ramp``, ``blob``) are made by
+scripts/make_meshes.py.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+BUILTIN_FOLDER = resources.files("kapka.data").joinpath("meshes")
+SUFFIXES = (".obj", ".stl", ".ply")
+CLEARANCE = 0.45  # of the spacing: the least distance of fluid and wall particles from a mesh
+
+
+class MeshError(ValueError):
+    """A mesh file that is missing, unreadable or unfit for its use (one line)."""
+
+
+def builtin_meshes() -> list[str]:
+    return sorted(p.name[:-4] for p in BUILTIN_FOLDER.iterdir() if p.name.endswith(".obj"))
+
+
+def resolve(name: str, folder: Path | None) -> str:
+    """A built-in mesh's name as it is, a file's path made absolute (relative to ``folder``,
+    the scene file's, so that a recording's scene still finds it)."""
+    if name in builtin_meshes():
+        return name
+    path = Path(name).expanduser()
+    if not path.is_absolute() and folder is not None:
+        path = folder / path
+    return str(path.resolve())
+
+
+@functools.lru_cache(maxsize=16)
+def _read(name: str):
+    import trimesh
+
+    path = BUILTIN_FOLDER.joinpath(f"{name}.obj") if name in builtin_meshes() else Path(name)
+    if Path(str(path)).suffix.lower() not in SUFFIXES:
+        raise MeshError(f"{name}: a mesh must be an OBJ, STL or PLY file")
+    if not Path(str(path)).exists():
+        raise MeshError(
+            f"{name}: no such mesh file (built-in meshes: {', '.join(builtin_meshes())})"
+        )
+    try:
+        mesh = trimesh.load_mesh(str(path), process=True)
+    except Exception as exc:  # trimesh raises many kinds for a bad file
+        raise MeshError(f"{name}: cannot read the mesh: {str(exc).splitlines()[0][:200]}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshError(f"{name}: the file holds no triangle mesh")
+    return mesh
+
+
+def placed(item, closed: bool):
+    """The trimesh of a scene item with a ``mesh`` field, scaled, rotated and moved; with
+    ``closed`` it must be watertight."""
+    from trimesh.transformations import euler_matrix
+
+    mesh = _read(item.mesh).copy()
+    if closed and not mesh.is_watertight:
+        raise MeshError(
+            f"{item.mesh}: the mesh is not closed (watertight), which a solid or a block of "
+            "fluid needs; close its holes or use it as the container's wall"
+        )
+    mesh.apply_scale(item.scale)
+    mesh.apply_transform(euler_matrix(*np.radians(item.rotate), axes="sxyz"))
+    mesh.apply_translation(item.translate)
+    return mesh
+
+
+def surface_points(mesh, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points on every face at most ``spacing`` apart (a triangular grid on it), and each
+    one's face normal: (n, 3), (n, 3)."""
+    points, normals = [], []
+    for (a, b, c), normal in zip(mesh.triangles, mesh.face_normals, strict=True):
+        steps = max(1, math.ceil(max(np.linalg.norm(b - a), np.linalg.norm(c - a)) / spacing))
+        i, j = np.meshgrid(np.arange(steps + 1), np.arange(steps + 1), indexing="ij")
+        keep = (i + j) <= steps
+        u, w = i[keep] / steps, j[keep] / steps
+        points.append(a + np.outer(u, b - a) + np.outer(w, c - a))
+        normals.append(np.broadcast_to(normal, (len(u), 3)))
+    return np.concatenate(points), np.concatenate(normals)
+
+
+def wall_particles(mesh, spacing: float, layers: int, outward: bool) -> np.ndarray:
+    """Boundary particles of a mesh wall (module docstring): the points of the lattice of
+    ``spacing`` D that lie behind the surface (inside) or in front of it (``outward``) by
+    (0.45 to ``layers`` + 0.45) D, as a box's wall rows lie D/2, 3D/2, ... behind its face:
+    the distance to the nearest of the surface's samples (a third of a spacing apart), the
+    side from the inside test of a closed mesh or the nearest face's normal of an open one.
+    Unlike copies of the surface pushed along its normals, the lattice leaves no gap at an
+    edge. (n, 3)."""
+    from .sph.grid import GridGeometry, NeighbourSearch
+
+    samples, normals = surface_points(mesh, spacing / 3.0)
+    band = (layers + CLEARANCE) * spacing
+    reach = layers + 1
+    cells = np.unique(np.floor(samples / spacing).astype(np.int64), axis=0)
+    offsets = np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * 3), -1).reshape(-1, 3)
+    lattice = np.unique((cells[:, None, :] + offsets[None]).reshape(-1, 3), axis=0)
+    candidates = (lattice + 0.5) * spacing
+    radius = band + spacing
+    lower, upper = candidates.min(axis=0) - radius, candidates.max(axis=0) + radius
+    search = NeighbourSearch(GridGeometry.covering(lower, upper, radius / 2, 3), radius)
+    inside_grid, order, start = search.sort(samples.astype(np.float32))
+    sorted_samples = np.ascontiguousarray(samples[inside_grid][order], np.float32)
+    sorted_normals = normals[inside_grid][order]
+    nbr, count = search.neighbours(candidates.astype(np.float32), sorted_samples, start)
+    distance = np.full(len(candidates), np.inf)
+    depth = np.zeros(len(candidates))
+    for i in np.flatnonzero(count):
+        near = nbr[i, : count[i]]
+        offset = candidates[i] - sorted_samples[near]
+        k = np.argmin(np.einsum("ij,ij->i", offset, offset))
+        distance[i] = np.linalg.norm(offset[k])
+        depth[i] = offset[k] @ sorted_normals[near[k]]
+    if mesh.is_watertight:  # the side from the inside test: exact at edges and corners
+        front = ~inside(mesh, candidates)
+    else:  # an open mesh: the side its nearest face's normal faces
+        front = depth > 0.0
+    keep = (front == outward) & (distance >= CLEARANCE * spacing) & (distance <= band)
+    return candidates[keep].astype(np.float32)
+
+
+def near_surface(mesh, points: np.ndarray, distance: float) -> np.ndarray:
+    """Which points lie closer than ``distance`` to the surface (to its samples a sixth of
+    that apart)."""
+    from .sph.grid import GridGeometry, NeighbourSearch
+
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    samples, _ = surface_points(mesh, distance / 6.0)
+    lower = np.minimum(samples.min(axis=0), points.min(axis=0)) - distance
+    upper = np.maximum(samples.max(axis=0), points.max(axis=0)) + distance
+    search = NeighbourSearch(GridGeometry.covering(lower, upper, distance / 2, 3), distance)
+    inside_grid, order, start = search.sort(samples.astype(np.float32))
+    near = np.ascontiguousarray(samples[inside_grid][order], np.float32)
+    _, count = search.neighbours(np.asarray(points, np.float32), near, start)
+    return count > 0
+
+
+def inside(mesh, points: np.ndarray) -> np.ndarray:
+    """Which points lie inside the closed mesh."""
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    return np.asarray(mesh.contains(np.asarray(points, float)), bool)
+
+
+def fill(mesh, spacing: float) -> np.ndarray:
+    """The points of the lattice of ``spacing`` (cell centres from the mesh's lower corner)
+    inside the closed mesh (n, 3)."""
+    lower, upper = mesh.bounds
+    counts = np.maximum(np.floor((upper - lower) / spacing + 1e-6).astype(int), 1)
+    axes = [lower[a] + (np.arange(counts[a]) + 0.5) * spacing for a in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return grid[inside(mesh, grid)].astype(np.float32)

@@ -1,0 +1,102 @@
+"""Geometry from meshes (issue 12): a mesh container holds a fluid at rest at the
+hydrostatic pressure, poured water does not get through a mesh obstacle, a mesh fills with
+fluid, and a bad mesh is a one-line error."""
+
+import numpy as np
+import pytest
+from helpers import assert_one_line_error, kapka_cli
+
+import kapka
+from kapka.meshes import inside, near_surface, placed
+
+
+def test_fluid_rests_in_a_mesh_cylinder_at_the_hydrostatic_pressure():
+    """The built-in cylinder (0.2 m across) as the container's wall, filled 0.15 m deep."""
+    radius = 0.005
+    scene = kapka.load_scene(
+        "hydrostatic",
+        {
+            "dimension": 3,
+            "simulation.solver": "dfsph",
+            "fluid.particle_radius": radius,
+            "simulation.duration": 2.0,
+            "simulation.output_rate": 10,
+            "container.min": [-0.15, -0.05, -0.15],
+            "container.max": [0.15, 0.4, 0.15],
+            "container.mesh": "cylinder",
+            "blocks": [{"min": [-0.1, 0.0, -0.1], "max": [0.1, 0.15, 0.1]}],
+        },
+    )
+    frames = []
+    stats = kapka.simulate(scene, on_frame=lambda f, s: frames.append(f))
+    assert stats.status == "completed" and stats.particles_lost == 0
+    last, d = frames[-1], 2 * radius
+    x = last.position
+    assert np.hypot(x[:, 0], x[:, 2]).max() < 0.1 + 0.45 * d  # none in the wall
+    assert x[:, 1].min() > 0.0
+    assert np.abs(last.velocity).max() < 0.03  # at rest
+    assert last.density_error < 2e-4  # DFSPH's 0.01% (its volume kept)
+    surface = np.percentile(x[:, 1], 99.9) + d / 2
+    floor = x[:, 1] < d
+    exact = 1000 * 9.81 * (surface - x[floor, 1].mean())
+    assert last.pressure[floor].mean() == pytest.approx(exact, rel=0.02)  # the issue's 2%
+
+
+def test_poured_water_does_not_get_through_a_mesh_ramp():
+    scene = kapka.load_scene("ramp", {"simulation.duration": 1.0})
+    ramp = placed(scene.obstacles[0], closed=True)
+    worst = []
+
+    def on_frame(frame, sim):
+        deep = inside(ramp, frame.position) & ~near_surface(ramp, frame.position, scene.spacing)
+        worst.append(int(deep.sum()))
+
+    stats = kapka.simulate(scene, on_frame=on_frame)
+    assert stats.status == "completed" and stats.particles_lost == 0
+    assert stats.particles_in > 2000 and stats.particles_out > 500  # it ran down and off
+    # the 2 m/s jet presses particles into the wall's first layer, none further
+    assert max(worst) <= 2
+
+
+def test_a_mesh_block_fills_the_mesh_with_fluid():
+    scene = kapka.load_scene(
+        "droplet",
+        {
+            "gravity": 0.0,
+            "simulation.duration": 0.01,
+            "container.min": [-0.1, -0.1, -0.1],
+            "container.max": [0.1, 0.1, 0.1],
+            "blocks": [
+                {"mesh": "blob", "scale": 0.5, "rotate": [0, 0, 90], "translate": [0.02, 0, 0]}
+            ],
+        },
+    )
+    blob = placed(scene.blocks[0], closed=True)
+    assert blob.bounds[0][0] == pytest.approx(0.02 - 0.0228, abs=1e-3)  # rotated, then moved
+    sim = kapka.Simulation(scene)
+    assert inside(blob, sim.x).all()
+    expected = blob.volume / scene.spacing**3
+    assert sim.particle_count == pytest.approx(expected, rel=0.1)
+
+
+def test_mesh_errors_are_one_line(tmp_path):
+    open_mesh = tmp_path / "open.obj"
+    open_mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "bad.obj").write_text("this is not a mesh\n")
+    base = ["simulate", "cube", "-o", str(tmp_path / "x.nk")]
+    for value, fragments in (
+        ("obstacles=[{mesh='missing.obj'}]", ("obstacles.0.mesh", "no such mesh file")),
+        (f"obstacles=[{{mesh='{open_mesh}'}}]", ("obstacles.0.mesh", "not closed")),
+        ("obstacles=[{mesh='ramp.txt'}]", ("OBJ, STL or PLY",)),
+        (f"obstacles=[{{mesh='{tmp_path / 'bad.obj'}'}}]", ("obstacles.0.mesh", "bad.obj")),
+        ("obstacles=[{min=[0.1, 0, 0.1]}]", ("obstacles.0", "min and max")),
+        ("blocks=[{mesh='blob', count=[2, 2, 2]}]", ("blocks.0", "no max or count")),
+    ):
+        assert_one_line_error(kapka_cli(*base, "--set", value), *fragments)
+    flat = kapka_cli("simulate", "dam_break_2d", "--set", "obstacles=[{mesh='ramp'}]")
+    assert_one_line_error(flat, "meshes need a 3D scene")
+    # an open mesh is fine as the container's wall
+    scene = kapka.load_scene(
+        "cube", {"container.mesh": str(open_mesh), "simulation.duration": 0.01}
+    )
+    assert scene.container.mesh == str(open_mesh)

@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from numba import njit, prange
 
 BUILTIN_FOLDER = resources.files("kapka.data").joinpath("meshes")
 SUFFIXES = (".obj", ".stl", ".ply")
@@ -81,6 +82,24 @@ def placed(item, closed: bool):
     return mesh
 
 
+def solids(scene) -> list:
+    """The meshes that stand in a scene, placed: its mesh obstacles and its container's
+    mesh (for the GUI, the renderer and the USD export)."""
+    out = [placed(o, True) for o in scene.obstacles if o.mesh is not None]
+    if scene.container.mesh is not None:
+        out.append(placed(scene.container, False))
+    return out
+
+
+def vertex_normals(mesh) -> np.ndarray:
+    """Unit normals at the vertices, the area-weighted mean of their faces' (n, 3)."""
+    summed = np.zeros_like(mesh.vertices)
+    weighted = mesh.face_normals * mesh.area_faces[:, None]
+    for corner in range(3):
+        np.add.at(summed, mesh.faces[:, corner], weighted)
+    return summed / np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-12)
+
+
 def surface_points(mesh, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """Points on every face at most ``spacing`` apart (a triangular grid on it), and each
     one's face normal: (n, 3), (n, 3)."""
@@ -108,10 +127,16 @@ def wall_particles(mesh, spacing: float, layers: int, outward: bool) -> np.ndarr
     samples, normals = surface_points(mesh, spacing / 3.0)
     band = (layers + CLEARANCE) * spacing
     reach = layers + 1
-    cells = np.unique(np.floor(samples / spacing).astype(np.int64), axis=0)
-    offsets = np.stack(np.meshgrid(*[np.arange(-reach, reach + 1)] * 3), -1).reshape(-1, 3)
-    lattice = np.unique((cells[:, None, :] + offsets[None]).reshape(-1, 3), axis=0)
-    candidates = (lattice + 0.5) * spacing
+    cells = np.floor(samples / spacing).astype(np.int64)
+    corner = cells.min(axis=0) - reach
+    occupied = np.zeros(cells.max(axis=0) - corner + reach + 1, bool)
+    occupied[tuple((cells - corner).T)] = True
+    for axis in range(3):  # grown by ``reach`` cells along every axis: the band's cells
+        grown = occupied.copy()
+        for shift in range(1, reach + 1):
+            grown |= np.roll(occupied, shift, axis) | np.roll(occupied, -shift, axis)
+        occupied = grown
+    candidates = (np.argwhere(occupied) + corner + 0.5) * spacing
     radius = band + spacing
     lower, upper = candidates.min(axis=0) - radius, candidates.max(axis=0) + radius
     search = NeighbourSearch(GridGeometry.covering(lower, upper, radius / 2, 3), radius)
@@ -119,20 +144,33 @@ def wall_particles(mesh, spacing: float, layers: int, outward: bool) -> np.ndarr
     sorted_samples = np.ascontiguousarray(samples[inside_grid][order], np.float32)
     sorted_normals = normals[inside_grid][order]
     nbr, count = search.neighbours(candidates.astype(np.float32), sorted_samples, start)
-    distance = np.full(len(candidates), np.inf)
-    depth = np.zeros(len(candidates))
-    for i in np.flatnonzero(count):
-        near = nbr[i, : count[i]]
-        offset = candidates[i] - sorted_samples[near]
-        k = np.argmin(np.einsum("ij,ij->i", offset, offset))
-        distance[i] = np.linalg.norm(offset[k])
-        depth[i] = offset[k] @ sorted_normals[near[k]]
+    distance, depth = _nearest(candidates, sorted_samples, sorted_normals, nbr, count)
     if mesh.is_watertight:  # the side from the inside test: exact at edges and corners
         front = ~inside(mesh, candidates)
     else:  # an open mesh: the side its nearest face's normal faces
         front = depth > 0.0
     keep = (front == outward) & (distance >= CLEARANCE * spacing) & (distance <= band)
     return candidates[keep].astype(np.float32)
+
+
+@njit(cache=True, parallel=True)
+def _nearest(points, samples, normals, nbr, count):
+    """Per point, the distance to its nearest listed sample and its offset along that
+    sample's normal (inf and 0 without one)."""
+    n = points.shape[0]
+    distance = np.full(n, np.inf)
+    depth = np.zeros(n)
+    for i in prange(n):
+        for k in range(count[i]):
+            j = nbr[i, k]
+            d0 = points[i, 0] - samples[j, 0]
+            d1 = points[i, 1] - samples[j, 1]
+            d2 = points[i, 2] - samples[j, 2]
+            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            if r < distance[i]:
+                distance[i] = r
+                depth[i] = d0 * normals[j, 0] + d1 * normals[j, 1] + d2 * normals[j, 2]
+    return distance, depth
 
 
 def near_surface(mesh, points: np.ndarray, distance: float) -> np.ndarray:

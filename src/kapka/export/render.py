@@ -20,6 +20,7 @@ import numpy as np
 from ..colours import UNITS, WATER, colour_map
 from ..files import atomic_output
 from ..geometry import box_corners, to_3d
+from ..meshes import solids, vertex_normals
 from ..recording import Recording
 from .frames import (
     ExportError,
@@ -94,6 +95,8 @@ class Renderer:
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=True))
         for box in scene.outlets:  # drawn as the container: an outlet is open space
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=False))
+        for mesh in solids(scene):
+            renderer.AddActor(_mesh_actor(mesh))
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 
@@ -312,6 +315,17 @@ def _box_actor(lower: np.ndarray, upper: np.ndarray, solid: bool) -> vtkActor:
     actor.SetMapper(mapper)
     actor.GetProperty().SetColor(*((0.6,) * 3 if solid else (0.35,) * 3))
     actor.GetProperty().SetLineWidth(2.0)
+    return actor
+
+
+def _mesh_actor(mesh) -> vtkActor:
+    """A mesh obstacle or container wall, grey and half transparent."""
+    mapper = vtkPolyDataMapper()
+    mapper.SetInputData(mesh_polydata(mesh.vertices, mesh.faces, vertex_normals(mesh)))
+    actor = vtkActor()
+    actor.SetMapper(mapper)
+    actor.GetProperty().SetColor(0.6, 0.6, 0.6)
+    actor.GetProperty().SetOpacity(0.5)
     return actor
 
 

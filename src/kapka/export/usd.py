@@ -15,6 +15,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from ..files import atomic_output
+from ..meshes import solids, vertex_normals
 from ..recording import Recording
 from .frames import (
     ExportError,
@@ -112,6 +113,9 @@ def export_usd(
     fps = recording.scene.simulation.output_rate
     with atomic_output(path) as temp:
         stage = UsdStage(temp, fps, frames[0], frames[-1])
+        for k, solid in enumerate(solids(recording.scene)):  # static, at the default time
+            add_mesh(stage.mesh(f"mesh_{k}"), Usd.TimeCode.Default(), solid.vertices, solid.faces,
+                     vertex_normals(solid))  # fmt: skip
         points = stage.points()
         for done, index in enumerate(frames, 1):
             add_particles(points, index, read_particles(recording, index), diameter)

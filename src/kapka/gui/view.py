@@ -10,6 +10,7 @@ import viser
 from ..colours import UNITS, VIRIDIS, WATER, colour_map
 from ..geometry import box_corners, to_3d
 from ..inlets import outline
+from ..meshes import solids
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
@@ -52,11 +53,16 @@ class FluidView:
         """Draw the container and obstacles of ``scene``, size the points to its particles and
         start new colour ranges."""
         self.reset_colours()
+        self.server.scene.remove_by_name("/meshes")
         edges = [box_edges(scene.container.min, scene.container.max)]
         edges += [box_edges(o.min, o.max) for o in scene.boxes]
         self.server.scene.add_line_segments(
             "/walls", np.concatenate(edges), colors=(90, 90, 90), line_width=1.5
         )
+        for k, mesh in enumerate(solids(scene)):  # mesh obstacles and the container's mesh
+            self.server.scene.add_mesh_simple(
+                f"/meshes/{k}", mesh.vertices, mesh.faces, color=(150, 150, 150), opacity=0.6
+            )
         openings = [box_edges(o.min, o.max) for o in scene.outlets]
         openings += [outline(scene, i) for i in range(len(scene.inlets))]
         if openings:  # the inlets' rims and the outlets' boxes, in the fluid's blue

@@ -84,3 +84,20 @@ def layer_errors(
         exact = rho0 * g * (fill - y[inside].mean())
         errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
     return np.array(errors)
+
+
+def whole_and_resumed(scene, folder, after: float) -> tuple[list, list]:
+    """The frames of ``scene`` run whole, and run again, stopped past ``after`` s and resumed
+    (kapka simulate --resume): two lists of frames, with their state."""
+    from kapka.runner import resumed
+
+    kapka.simulate(scene, folder / "whole.nk")
+    sim = kapka.Simulation(scene)
+    kapka.simulate(scene, folder / "parts.nk", simulation=sim, should_stop=lambda: sim.time > after)
+    sim = resumed(folder / "parts.nk")
+    kapka.simulate(sim.scene, folder / "parts.nk", simulation=sim)
+    runs = []
+    for name in ("whole.nk", "parts.nk"):
+        with kapka.Recording.open(folder / name) as rec:
+            runs.append([rec.frame(k) for k in range(rec.frame_count)])
+    return runs[0], runs[1]

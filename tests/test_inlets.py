@@ -5,11 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from helpers import assert_one_line_error, kapka_cli
+from helpers import assert_one_line_error, kapka_cli, whole_and_resumed
 
 import kapka
 from kapka.inlets import openings
-from kapka.runner import resumed
 from kapka.simulation import particle_volume
 
 X0, Y0, U = 0.03, 0.3, 1.0  # the opening's centre and the jet's speed
@@ -99,22 +98,13 @@ def test_an_inlet_emits_its_layers_on_time():
 
 
 def test_a_jet_resumed_repeats_the_uninterrupted_run(tmp_path):
-    scene = _jet("wcsph", **{"simulation.duration": 0.03})
-    kapka.simulate(scene, tmp_path / "whole.nk")
-    sim = kapka.Simulation(scene)
-    kapka.simulate(
-        scene, tmp_path / "parts.nk", simulation=sim, should_stop=lambda: sim.time > 0.012
+    whole, parts = whole_and_resumed(
+        _jet("wcsph", **{"simulation.duration": 0.03}), tmp_path, 0.012
     )
-    sim = resumed(tmp_path / "parts.nk")
-    kapka.simulate(sim.scene, tmp_path / "parts.nk", simulation=sim)
-    with (
-        kapka.Recording.open(tmp_path / "whole.nk") as a,
-        kapka.Recording.open(tmp_path / "parts.nk") as b,
-    ):
-        assert len(a) == len(b) == 4 and a.frame(-1).ids.shape[0] > 400
-        for k in range(len(a)):
-            np.testing.assert_array_equal(a.frame(k).ids, b.frame(k).ids)
-            np.testing.assert_array_equal(a.frame(k).position, b.frame(k).position)
+    assert len(whole) == len(parts) == 4 and whole[-1].ids.shape[0] > 400
+    for a, b in zip(whole, parts, strict=True):
+        np.testing.assert_array_equal(a.ids, b.ids)
+        np.testing.assert_array_equal(a.position, b.position)
 
 
 def test_inlet_and_outlet_errors_name_the_field(tmp_path):

@@ -44,6 +44,7 @@ SUMMARY_FIELDS = (
     "max_density_error",
     "max_mean_density_error",
 )
+TABLES = ("probes", "bodies", "state/bodies")  # (F, ...) datasets, a row per frame
 STATUS_LENGTH = 16
 MESSAGE_LENGTH = 1024
 
@@ -124,6 +125,17 @@ class RecordingWriter:
             )
             probes.attrs["names"] = ",".join(names)
             probes.attrs["kinds"] = ",".join(p.kind for p in scene.probes)
+        if scene.bodies:  # each body's pose per frame, and its motion for a continuation
+            k = len(scene.bodies)
+            for name, width, fields in (
+                ("bodies", 7, "x,y,z,qw,qx,qy,qz"),
+                ("state/bodies", 6, "vx,vy,vz,wx,wy,wz"),
+            ):
+                ds = f.create_dataset(
+                    name, shape=(0, k, width), dtype=np.float64, maxshape=(None, k, width),
+                    chunks=(256, k, width),
+                )  # fmt: skip
+                ds.attrs["fields"] = fields
         walls = np.zeros((0, d), np.float32) if boundary is None else boundary[:, :d]
         f.create_dataset("boundary/position", data=np.asarray(walls, np.float32))
         f.swmr_mode = True
@@ -162,11 +174,11 @@ class RecordingWriter:
         rows = int(table["offset"][frames - 1] + table["count"][frames - 1])
         groups = [("frames", frames), ("particles", rows)]
         groups += [("state/frames", frames), ("state/particles", rows)]
-        if "probes" in self._file:
-            groups.append(("probes", frames))
+        tables = [name for name in TABLES if name in self._file]
+        groups += [(name, frames) for name in tables]
         for name, count in groups:
             targets = self._file[name]
-            for key in [None] if name == "probes" else list(targets):
+            for key in [None] if name in tables else list(targets):
                 ds = targets if key is None else targets[key]
                 src = source[name] if key is None else source[name][key]
                 ds.resize(count, axis=0)
@@ -197,11 +209,15 @@ class RecordingWriter:
                 ds.resize(k + 1, axis=0)
                 ds[k] = frame.state[field.name]
                 ds.flush()
-        if frame.probes is not None:
-            ds = f["probes"]
-            ds.resize(k + 1, axis=0)
-            ds[k] = frame.probes
-            ds.flush()
+        rows = [("probes", frame.probes), ("bodies", frame.bodies)]
+        if frame.state is not None:
+            rows.append(("state/bodies", frame.state.get("bodies")))
+        for name, values in rows:
+            if values is not None:
+                ds = f[name]
+                ds.resize(k + 1, axis=0)
+                ds[k] = values
+                ds.flush()
         entry = {
             "time": frame.time,
             "step": frame.step,
@@ -362,6 +378,7 @@ class Recording:
                 for name, ds in self._frames.items()
                 if name not in FRAME_PLACEMENT
             },
+            bodies=self._file["bodies"][index] if "bodies" in self._file else None,
             state=self._state(index, start, stop) if state else None,
         )
 
@@ -375,6 +392,8 @@ class Recording:
         state |= {name: ds[start:stop] for name, ds in particles.items() if ds.shape[0] >= stop}
         if len(state) < len(frames) + len(particles):
             return None
+        if "state/bodies" in self._file:
+            state["bodies"] = self._file["state/bodies"][index]
         state["particles_lost"] = int(self._frames["particles_lost"][index])
         state["wall_time"] = float(self._frames["wall_time"][index])
         return state
@@ -475,10 +494,9 @@ def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = F
                 for group, count in (("state/frames", n), ("state/particles", rows)):
                     for name, ds in file[group].items():
                         _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
-            if "probes" in file:
-                _copy_rows(file["probes"], out, "probes", n).attrs.update(
-                    dict(file["probes"].attrs)
-                )
+            for name in TABLES:
+                if name in file:
+                    _copy_rows(file[name], out, name, n).attrs.update(dict(file[name].attrs))
             out.create_dataset("boundary/position", data=rec.boundary)
             status, message = rec.status, rec.message
             summary = file["summary"][:]

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import meshes
+from .bodies import BodyWalls, body_contains, make_body
 from .inlets import in_outlets, openings
 from .scene import Scene
 from .sph import probes
@@ -60,6 +61,7 @@ class Frame:
     values: dict[str, float] = field(default_factory=dict)
     probes: np.ndarray | None = None  # one value per scene probe (Pa or m)
     state: dict | None = None  # state fields (kapka.sph.fields) and the solver's, by name
+    bodies: np.ndarray | None = None  # (k, 7): each body's centre of mass and orientation
 
     def __getattr__(self, name: str):
         fields = self.__dict__
@@ -230,10 +232,18 @@ class Simulation:
         if has_meshes and scene.walls.method == "koschier2017":  # the meshes as particles
             particles = Akinci2012(scene, self.geometry, self.material, diameter, boxes=False)
             self.boundary = Combined(self.boundary, particles)
+        layers = scene.walls.layers
+        self.bodies = [make_body(b, d, scene.spacing, layers) for b in scene.bodies]
+        self.body_walls = None
+        if self.bodies:  # their particles join the walls (kapka.bodies)
+            self.body_walls = BodyWalls(self.bodies, self.geometry, self.material, diameter, layers)
+            self.boundary = Combined(self.boundary, self.body_walls)
         solver = SOLVERS[scene.simulation.solver]
         self.solver = solver(self, scene.solver_settings(solver.name))
         if has_meshes:  # the fluid keeps its distance from the meshes
             self._clear_of_meshes(meshes.CLEARANCE * diameter)
+        if self.bodies:  # and from the bodies, out of which it is taken
+            self._clear_of_bodies(0.99 * diameter)
         self.speed_limit, self._speed_limit_meaning = self.solver.speed_limit()
         self.nbr = np.empty((0, 1), np.int32)  # fluid neighbours of this step
         self.count = np.zeros(0, np.int32)
@@ -342,6 +352,31 @@ class Simulation:
         self.initial_count = self.next_id = self.particle_count
         self.ids = np.arange(self.particle_count, dtype=np.int32)
 
+    def _clear_of_bodies(self, distance: float) -> None:
+        """Remove the fluid particles inside a body or closer than ``distance`` to one of
+        its particles."""
+        keep = np.ones(self.particle_count, bool)
+        for body, item in zip(self.bodies, self.scene.bodies, strict=True):
+            keep &= ~body_contains(body, item, self.x, self.dimension)
+        search = NeighbourSearch(self.geometry, distance)
+        points = self.body_walls.x
+        inside, order, start = search.sort(points)
+        _, count = search.neighbours(self.x, np.ascontiguousarray(points[inside][order]), start)
+        self._keep(keep & (count == 0))
+        self.initial_count = self.next_id = self.particle_count
+        self.ids = np.arange(self.particle_count, dtype=np.int32)
+
+    def _move_bodies(self, x, v, dt: float, mat: Material) -> None:
+        """Each body under the fluid's forces of the step (from the fluid's state at its
+        start, ``x`` and ``v``) and gravity, kept in the container; their particles follow."""
+        force, torque = self.body_walls.reactions(x, v, self.rho, self.p, mat)
+        gravity = np.array([mat.gravity_x, mat.gravity_y, mat.gravity_z])
+        lower, upper = self._solids[0], self._solids[1]
+        for k, body in enumerate(self.bodies):
+            body.push(force[k], torque[k], gravity, dt)
+            body.keep_in(lower, upper, 0.5 * self.diameter, self.dimension)
+        self.body_walls.move()
+
     def _keep(self, keep: np.ndarray) -> None:
         """Remove the particles not in the mask ``keep`` (the solver's carried arrays too)."""
         n = keep.shape[0]
@@ -416,7 +451,11 @@ class Simulation:
         mat = self.material.with_gravity(self.gravity_at(self.time))
         held = np.nonzero(self.release > self.time)[0]  # the inlets' layers (kapka.inlets)
         x_held, v_held = self.x[held], self.v[held]
+        if self.bodies:
+            x_start, v_start = self.x.copy(), self.v.copy()
         dt = self.solver.step(mat, max_dt)
+        if self.bodies:
+            self._move_bodies(x_start, v_start, dt, mat)
         self.x[held], self.v[held] = x_held + dt * v_held, v_held
         self.stats.wall_contacts += self.boundary.keep_inside(self.x, self.v)
         if self.material.periodic:  # back through the opposite face; gravity's work along it
@@ -597,6 +636,9 @@ class Simulation:
             values={name: total / steps for name, total in tally.items() if name != "steps"}
             | {"particles_out": self.stats.particles_out},
             probes=self.probe_values() if self.scene.probes else None,
+            bodies=np.array([[*b.centre, *b.orientation] for b in self.bodies])
+            if self.bodies
+            else None,
             state=self.state(order),
         )
 
@@ -637,6 +679,8 @@ class Simulation:
             if carried.shape[0] != self.particle_count:  # not made yet: it starts at zero
                 carried = np.zeros(self.particle_count, np.float32)
             arrays[name] = carried
+        if self.bodies:
+            values["bodies"] = np.array([[*b.velocity, *b.spin] for b in self.bodies])
         return values | {name: a[order] for name, a in arrays.items()}
 
     def continue_from(self, frame: Frame, resume: bool) -> None:
@@ -663,6 +707,12 @@ class Simulation:
         self.p = np.ascontiguousarray(frame.pressure[order], dtype=np.float32)
         self.release = state["release"][order] if "release" in state else np.zeros(n)
         self.time = self.start_time = frame.time
+        if self.bodies and frame.bodies is not None and len(frame.bodies) == len(self.bodies):
+            motion = state.get("bodies", np.zeros((len(self.bodies), 6)))
+            for body, pose, moving in zip(self.bodies, frame.bodies, motion, strict=True):
+                body.centre, body.orientation = pose[:3].copy(), pose[3:].copy()
+                body.velocity, body.spin = moving[:3].copy(), moving[3:].copy()
+            self.body_walls.move()
         if not resume:
             self.initial_count = n
             self.next_id = int(frame.ids.max()) + 1 if n else 0

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bodies import body_shape, rotation_matrix
 from ..colours import UNITS, WATER, colour_map
 from ..files import atomic_output
 from ..geometry import box_corners, to_3d
@@ -43,6 +44,7 @@ import vtkmodules.vtkRenderingOpenGL2  # noqa: F401  (the OpenGL back end)
 from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
 from vtkmodules.vtkCommonCore import vtkLookupTable, vtkUnsignedCharArray
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
+from vtkmodules.vtkCommonMath import vtkMatrix4x4
 from vtkmodules.vtkFiltersSources import vtkCubeSource, vtkOutlineSource
 from vtkmodules.vtkIOImage import vtkPNGWriter
 from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
@@ -97,6 +99,13 @@ class Renderer:
             renderer.AddActor(_box_actor(to_3d(box.min), to_3d(box.max), solid=False))
         for mesh in solids(scene):
             renderer.AddActor(_mesh_actor(mesh))
+        self.bodies = []  # the bodies' actors, placed every frame
+        for item in scene.bodies:
+            actor = _mesh_actor(body_shape(item, scene.dimension, scene.spacing))
+            actor.GetProperty().SetColor(0.8, 0.5, 0.2)
+            actor.GetProperty().SetOpacity(1.0)
+            renderer.AddActor(actor)
+            self.bodies.append(actor)
         pixels_per_metre = self._place_camera(lower, upper, recording.dimension)
         self.point_size = max(1.0, self.diameter * pixels_per_metre)
 
@@ -216,6 +225,9 @@ class Renderer:
         else:
             self._show_points(particles)
         self.caption.SetInput(f"{self.recording.scene.name}   t = {particles.time:.3f} s")
+        poses = self.recording.frame(index).bodies if self.bodies else None
+        for actor, pose in zip(self.bodies, poses if poses is not None else [], strict=False):
+            actor.SetUserMatrix(_pose_matrix(pose))
         self.window.Render()
         return self._read_pixels()
 
@@ -327,6 +339,16 @@ def _mesh_actor(mesh) -> vtkActor:
     actor.GetProperty().SetColor(0.6, 0.6, 0.6)
     actor.GetProperty().SetOpacity(0.5)
     return actor
+
+
+def _pose_matrix(pose: np.ndarray) -> vtkMatrix4x4:
+    """The 4 x 4 transform of a body's pose (centre, orientation quaternion)."""
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation_matrix(pose[3:])
+    matrix[:3, 3] = pose[:3]
+    out = vtkMatrix4x4()
+    out.DeepCopy(matrix.ravel())
+    return out
 
 
 def _viridis(low: float, high: float) -> vtkLookupTable:

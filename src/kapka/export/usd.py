@@ -12,8 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
+from ..bodies import body_shape
 from ..files import atomic_output
 from ..meshes import solids, vertex_normals
 from ..recording import Recording
@@ -116,9 +117,21 @@ def export_usd(
         for k, solid in enumerate(solids(recording.scene)):  # static, at the default time
             add_mesh(stage.mesh(f"mesh_{k}"), Usd.TimeCode.Default(), solid.vertices, solid.faces,
                      vertex_normals(solid))  # fmt: skip
+        scene = recording.scene
+        bodies = []  # each body's mesh under an Xform moved every frame
+        for k, item in enumerate(scene.bodies):
+            shape = body_shape(item, scene.dimension, scene.spacing)
+            xform = UsdGeom.Xform.Define(stage.stage, f"{ROOT}/body_{k}")
+            add_mesh(stage.mesh(f"body_{k}/shape"), Usd.TimeCode.Default(), shape.vertices,
+                     shape.faces, vertex_normals(shape))  # fmt: skip
+            bodies.append((xform.AddTranslateOp(), xform.AddOrientOp()))
         points = stage.points()
         for done, index in enumerate(frames, 1):
             add_particles(points, index, read_particles(recording, index), diameter)
+            poses = recording.frame(index).bodies if bodies else None
+            for (move, turn), pose in zip(bodies, poses if poses is not None else [], strict=False):
+                move.Set(Gf.Vec3d(*pose[:3]), index)
+                turn.Set(Gf.Quatf(*pose[3:]), index)
             if on_frame:
                 on_frame(done, len(frames))
         stage.save()

@@ -204,6 +204,7 @@ class PlayTab:
                 return
             frame = rec.frame(self.index)
             self.view.show("play", frame.position, frame.velocity, frame.density, self.colour.value)
+            self.view.show_bodies("play", frame.bodies)
             state = "playing" if self.playing else "paused"
             self.frame_text.content = (
                 f"Frame {self.index} / {rec.frame_count - 1} · t = {frame.time:.3f} s · {state}"

@@ -270,6 +270,7 @@ class SimulateTab:
             if recording.frame_count:
                 frame = recording.frame(-1)
                 self.view.show("simulate", frame.position, frame.velocity, frame.density)
+                self.view.show_bodies("simulate", frame.bodies)
                 self._last_view = now
         except (RecordingError, OSError, KeyError):
             return None  # not fully created yet: try again on the next tick

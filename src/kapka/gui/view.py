@@ -7,6 +7,7 @@ import threading
 import numpy as np
 import viser
 
+from ..bodies import body_shape
 from ..colours import UNITS, VIRIDIS, WATER, colour_map
 from ..geometry import box_corners, to_3d
 from ..inlets import outline
@@ -39,6 +40,7 @@ class FluidView:
         self._lock = threading.Lock()
         self._cloud = None
         self._point_size = 0.02
+        self._bodies: list = []  # the bodies' meshes, placed every frame
         self.reset_colours()
         self.legend = server.gui.add_html(self._legend_html("none", 0, 0))
 
@@ -54,6 +56,7 @@ class FluidView:
         start new colour ranges."""
         self.reset_colours()
         self.server.scene.remove_by_name("/meshes")
+        self.server.scene.remove_by_name("/bodies")
         edges = [box_edges(scene.container.min, scene.container.max)]
         edges += [box_edges(o.min, o.max) for o in scene.boxes]
         self.server.scene.add_line_segments(
@@ -62,6 +65,14 @@ class FluidView:
         for k, mesh in enumerate(solids(scene)):  # mesh obstacles and the container's mesh
             self.server.scene.add_mesh_simple(
                 f"/meshes/{k}", mesh.vertices, mesh.faces, color=(150, 150, 150), opacity=0.6
+            )
+        self._bodies = []
+        for k, item in enumerate(scene.bodies):  # placed per frame by show_bodies
+            shape = body_shape(item, scene.dimension, scene.spacing)
+            self._bodies.append(
+                self.server.scene.add_mesh_simple(
+                    f"/bodies/{k}", shape.vertices, shape.faces, color=(200, 120, 40)
+                )
             )
         openings = [box_edges(o.min, o.max) for o in scene.outlets]
         openings += [outline(scene, i) for i in range(len(scene.inlets))]
@@ -82,6 +93,14 @@ class FluidView:
         )
         for client in self.server.get_clients().values():
             self.aim(client)
+
+    def show_bodies(self, owner: str, poses) -> None:
+        """Place the scene's bodies at ``poses`` (k, 7: centre, orientation quaternion)."""
+        if owner != self.owner or poses is None:
+            return
+        for handle, pose in zip(self._bodies, poses, strict=False):
+            handle.position = tuple(pose[:3])
+            handle.wxyz = tuple(pose[3:])
 
     def aim(self, client: viser.ClientHandle) -> None:
         """Point a client's camera at the scene."""

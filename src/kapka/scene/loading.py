@@ -107,7 +107,8 @@ def _set_dotted(data: dict, key: str, value: Any, label: str) -> None:
         if isinstance(node, list):
             node = _list_item(node, part, key, label)
         else:
-            node = node.setdefault(part, [] if part in ("blocks", "obstacles", "probes") else {})
+            lists = ("blocks", "obstacles", "probes", "bodies", "inlets", "outlets")
+            node = node.setdefault(part, [] if part in lists else {})
         if not isinstance(node, dict | list):
             raise SceneError(
                 f"{label}: --set {key}: '{'.'.join(parts[: depth + 1])}' is not a table"

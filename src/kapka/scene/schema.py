@@ -85,6 +85,23 @@ class Obstacle(MeshPlacement):
 
 
 @dataclass
+class Body(MeshPlacement):
+    """A rigid body moving with the fluid (kapka.bodies): a box, a sphere or a closed mesh."""
+
+    shape: str = setting("box", "", "box or sphere (a disc in 2D), unless mesh is given",
+                         choices=("box", "sphere"))  # fmt: skip
+    centre: list[float] = setting([0.5, 0.5, 0.5], "m", "centre of a box or sphere")
+    size: list[float] = setting(
+        [0.1, 0.1, 0.1], "m", "a box's sides, or a sphere's diameter (one value)"
+    )
+    density: float | None = setting(None, "kg/m^3", "density (or give mass)", low=0.0,
+                                    low_open=True)  # fmt: skip
+    mass: float | None = setting(None, "kg", "mass (kg per metre of depth in 2D)", low=0.0,
+                                 low_open=True)  # fmt: skip
+    velocity: list[float] | None = setting(None, "m/s", "initial velocity (default at rest)")
+
+
+@dataclass
 class Inlet:
     """An opening that emits fluid at a velocity normal to it (kapka.inlets)."""
 
@@ -239,6 +256,7 @@ class Scene:
     container: Container = field(default_factory=Container)
     blocks: list[FluidBlock] = field(default_factory=list)
     obstacles: list[Obstacle] = field(default_factory=list)
+    bodies: list[Body] = field(default_factory=list)
     inlets: list[Inlet] = field(default_factory=list)
     outlets: list[Box] = field(default_factory=list)  # particles entering one are removed
     probes: list[Probe] = field(default_factory=list)

@@ -43,6 +43,8 @@ def check_scene(scene: Scene, label: str) -> None:
         _check_box(box.min, box.max, d, label, f"outlets.{i}")
     for i, inlet in enumerate(scene.inlets):
         _check_inlet(scene, inlet, label, f"inlets.{i}")
+    for i, body in enumerate(scene.bodies):
+        _check_body(scene, body, label, f"bodies.{i}")
     for i, block in enumerate(scene.blocks):
         where = f"blocks.{i}"
         if block.mesh is not None:
@@ -88,6 +90,7 @@ def _check_meshes(scene: Scene, label: str) -> None:
     items = [("container", scene.container, False)]
     items += [(f"obstacles.{i}", o, True) for i, o in enumerate(scene.obstacles)]
     items += [(f"blocks.{i}", b, True) for i, b in enumerate(scene.blocks)]
+    items += [(f"bodies.{i}", b, True) for i, b in enumerate(scene.bodies)]
     for where, item, closed in items:
         if item.mesh is None:
             continue
@@ -99,6 +102,36 @@ def _check_meshes(scene: Scene, label: str) -> None:
             placed(item, closed)
         except MeshError as exc:
             raise SceneError(f"{label}: {where}.mesh: {exc}") from None
+
+
+def _check_body(scene: Scene, body, label: str, where: str) -> None:
+    """A body has a density or a mass, its shape's sizes, a place inside the container, and
+    the solver that couples it (kapka.bodies)."""
+    d = scene.dimension
+    if (body.density is None) == (body.mass is None):
+        raise SceneError(f"{label}: {where}: give either density or mass")
+    if scene.simulation.solver != "wcsph":
+        raise SceneError(
+            f"{label}: {where}: rigid bodies need simulation.solver = wcsph (DFSPH and IISPH "
+            "meet a moving body as a wall at rest, and at their long steps a light body is "
+            "thrown out of the water)"
+        )
+    if body.velocity is not None:
+        _check_length(body.velocity, d, label, where + ".velocity")
+    if body.mesh is not None:
+        return
+    _check_length(body.centre, d, label, where + ".centre")
+    _check_length(body.size, d if body.shape == "box" else 1, label, where + ".size")
+    if any(s <= 0 for s in body.size):
+        raise SceneError(f"{label}: {where}.size: every size must be positive")
+    c = scene.container
+    for axis in range(d):
+        half = (body.size[axis] if body.shape == "box" else body.size[0]) / 2
+        if body.centre[axis] - half < c.min[axis] or body.centre[axis] + half > c.max[axis]:
+            raise SceneError(
+                f"{label}: {where}: the body at [{_fmt(body.centre)}] reaches outside the "
+                f"container [{_fmt(c.min)}]..[{_fmt(c.max)}] along {'xyz'[axis]}"
+            )
 
 
 def _check_inlet(scene: Scene, inlet, label: str, where: str) -> None:

@@ -52,9 +52,9 @@ class Akinci2012:
         points = np.concatenate(parts)
         self.h, self.sigma = material.h, material.sigma
         self.search = NeighbourSearch(geometry, material.h)
-        inside, order, self._start = self.search.sort(points)
-        self.x = np.ascontiguousarray(points[inside][order])
-        nbr, count = self.search.neighbours(self.x, self.x, self._start)
+        inside, order, start = self.search.sort(points)
+        points = np.ascontiguousarray(points[inside][order])
+        nbr, count = self.search.neighbours(points, points, start)
         gamma = wall_scale(
             material.dimension,
             diameter,
@@ -62,14 +62,23 @@ class Akinci2012:
             layers,
             material.mass / material.rest_density,
         )
-        self.volume = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
+        self.place(points, gamma * boundary_volumes(points, nbr, count, 1.0 / self.h, self.sigma))
+
+    def place(self, points: np.ndarray, volumes: np.ndarray) -> np.ndarray:
+        """Take ``points`` (n, 3) with their ``volumes`` as the boundary particles, sorted
+        into the grid (those outside it dropped); returns the order taken from them."""
+        inside, order, self._start = self.search.sort(points)
+        taken = np.flatnonzero(inside)[order]
+        self.x = np.ascontiguousarray(points[taken], np.float32)
+        self.volume = np.ascontiguousarray(volumes[taken], np.float32)
         self.nbr = np.empty((0, 1), np.int32)
         self.count = np.zeros(0, np.int32)
         self.near = np.zeros(0, np.int64)  # the fluid particles with a wall neighbour
         # the cells from which a query can reach a wall particle: only fluid particles in
         # them search the walls (a sixth of them in the 30k dam break of SPlisHSPlasH's box)
-        self._reach = cells_within_reach(geometry, self.x)
+        self._reach = cells_within_reach(self.search.domain, self.x)
         self._cells = np.zeros(0, np.int64)
+        return taken
 
     def find_neighbours(self, x: np.ndarray) -> None:
         """Wall neighbours of every fluid particle (call after each sort of the fluid)."""

@@ -1,7 +1,8 @@
-"""Two boundary methods acting together: the density map's boxes (kapka.sph.boundary.
-koschier2017) and the boundary particles of a scene's meshes (kapka.sph.boundary.akinci2012,
-kapka.meshes), which no box integral describes. Each part writes its sums where its own
-``count`` is positive; the whole adds them there."""
+"""Boundary methods acting together: the density map's boxes (kapka.sph.boundary.
+koschier2017), the boundary particles of a scene's meshes (kapka.sph.boundary.akinci2012,
+kapka.meshes), which no box integral describes, and those of its rigid bodies
+(kapka.bodies). Each part writes its sums where its own ``count`` is positive; the whole adds
+them there."""
 
 from __future__ import annotations
 
@@ -9,19 +10,22 @@ import numpy as np
 
 
 class Combined:
-    """``boxes`` and ``particles``, two boundary methods, as one (the package's interface)."""
+    """Several boundary methods as one (the package's interface); ``x`` holds the particles
+    of the parts that stay where they are (a moving part has ``moves`` true)."""
 
-    def __init__(self, boxes, particles):
-        self.parts = (boxes, particles)
-        self.title, self.label = boxes.title, f"{boxes.label} + mesh particles"
-        self.x = particles.x
+    def __init__(self, *parts):
+        self.parts = parts
+        self.title, self.label = parts[0].title, " + ".join(p.label for p in parts)
+        self.x = np.concatenate(
+            [np.zeros((0, 3), np.float32)] + [p.x for p in parts if not getattr(p, "moves", False)]
+        )
         self.count = np.zeros(0, np.int32)
         self.near = np.zeros(0, np.int64)
 
     def find_neighbours(self, x: np.ndarray) -> None:
         for part in self.parts:
             part.find_neighbours(x)
-        self.count = self.parts[0].count + self.parts[1].count
+        self.count = sum(part.count for part in self.parts)
         self.near = np.flatnonzero(self.count)
 
     def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
@@ -37,13 +41,12 @@ class Combined:
         self._add(lambda part, arrays: part.forces(x, v, rho, p, mat, *arrays), (out,))
 
     def _add(self, call, outs) -> None:
-        """The first part's sums into ``outs``, the second's added where it has any."""
-        boxes, particles = self.parts
-        call(boxes, outs)
+        """Every part's sums added into ``outs`` where it has any (zero where none has)."""
+        for out in outs:
+            out[self.near] = 0.0
         extra = [np.empty_like(out) for out in outs]
-        call(particles, extra)
-        rows = particles.near
-        alone = boxes.count[rows] == 0
-        for out, more in zip(outs, extra, strict=True):
-            out[rows[alone]] = more[rows[alone]]
-            out[rows[~alone]] += more[rows[~alone]]
+        for part in self.parts:
+            call(part, extra)
+            rows = part.near
+            for out, more in zip(outs, extra, strict=True):
+                out[rows] += more[rows]

@@ -107,3 +107,45 @@ def test_body_errors_are_one_line(tmp_path):
         "simulation.solver=dfsph",
     )  # fmt: skip
     assert_one_line_error(dfsph, "simulation.solver = wcsph")
+
+
+def test_bodies_are_exported_and_drawn(tmp_path):
+    """USD: the body's mesh under a transform sampled every frame; PLY: its mesh per frame;
+    the renderer: the box in its colour where the recording has it."""
+    pytest.importorskip("vtkmodules", reason="the export extra (vtk) is not installed")
+    from pxr import Usd, UsdGeom
+
+    path = tmp_path / "f.nk"
+    overrides = {"simulation.duration": 0.05, "simulation.output_rate": 40}
+    kapka.simulate(kapka.load_scene("float", overrides), path)
+    assert (
+        kapka_cli("export", str(path), "--format", "usd", "-o", str(tmp_path / "f.usda")).returncode
+        == 0
+    )
+    stage = Usd.Stage.Open(str(tmp_path / "f.usda"))
+    xform = UsdGeom.Xformable(stage.GetPrimAtPath("/kapka/body_0"))
+    translate = xform.GetOrderedXformOps()[0]
+    with kapka.Recording.open(path) as rec:
+        poses = [rec.frame(k).bodies[0] for k in range(len(rec))]
+    assert len(translate.GetTimeSamples()) == len(poses) == 3
+    np.testing.assert_allclose(translate.Get(2), poses[2][:3], rtol=1e-6)
+    assert (
+        kapka_cli("export", str(path), "--format", "ply", "-o", str(tmp_path / "ply")).returncode
+        == 0
+    )
+    import plyfile
+
+    box = plyfile.PlyData.read(str(tmp_path / "ply" / "f_body0_0002.ply"))
+    corners = np.stack([box["vertex"][a] for a in "xy"], axis=1)
+    np.testing.assert_allclose(corners.mean(axis=0), poses[2][:2], atol=1e-6)
+    assert (
+        kapka_cli("render", str(path), "--frame", "2", "-o", str(tmp_path / "f.png")).returncode
+        == 0
+    )
+    from PIL import Image
+
+    image = np.asarray(Image.open(tmp_path / "f.png").convert("RGB")).astype(int)
+    orange = (
+        (image[..., 0] > 180) & (image[..., 1] > 100) & (image[..., 1] < 150) & (image[..., 2] < 80)
+    )
+    assert orange.sum() > 200  # the box, drawn

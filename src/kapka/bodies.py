@@ -197,6 +197,19 @@ def body_shape(item, dimension: int, spacing: float):
     return trimesh.creation.icosphere(subdivisions=2, radius=radius)
 
 
+def posed_shapes(scene, poses) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Each body's drawing mesh at its pose (k, 7): (vertices, triangles, normals), world."""
+    from .meshes import vertex_normals
+
+    out = []
+    for item, pose in zip(scene.bodies, poses, strict=True):
+        shape = body_shape(item, scene.dimension, scene.spacing)
+        rotation = rotation_matrix(pose[3:])
+        vertices = pose[:3] + shape.vertices @ rotation.T
+        out.append((vertices, np.asarray(shape.faces), vertex_normals(shape) @ rotation.T))
+    return out
+
+
 def body_contains(body: RigidBody, item, x: np.ndarray, d: int) -> np.ndarray:
     """Which points (n, 3) lie inside the body (its shape as placed now)."""
     from . import meshes

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bodies import posed_shapes
 from ..files import atomic_output
 from ..recording import Recording
 from .frames import (
@@ -81,12 +82,19 @@ def export_ply(
     on_frame: OnFrame | None = None,
 ) -> Path:
     """One ``stem_NNNN.ply`` of particles per selected frame in ``folder`` (stem: the
-    recording's name by default); returns the folder."""
+    recording's name by default), and for every rigid body k a ``stem_bodyK_NNNN.ply`` of
+    its mesh where the frame has it; returns the folder."""
     stem = stem or recording.path.stem
     prepare_folder(folder, stem, (".ply",), force)
     names = sequence_names(stem, frames, ".ply")
+    scene = recording.scene
     for done, index in enumerate(frames, 1):
         write_ply(folder / names[index], particle_properties(read_particles(recording, index)))
+        if scene.bodies:
+            shapes = posed_shapes(scene, recording.frame(index).bodies)
+            for k, (vertices, triangles, normals) in enumerate(shapes):
+                path = folder / names[index].replace(stem, f"{stem}_body{k}", 1)
+                write_ply(path, mesh_properties(vertices, normals), triangles)
         if on_frame:
             on_frame(done, len(frames))
     return folder

@@ -300,3 +300,15 @@ def test_player_shows_a_recording_whose_particle_count_changes(serve, page, tmp_
     page.get_by_role("button", name="+5", exact=True).click()
     page.get_by_text(re.compile(r"^Frame 10 / 10")).wait_for()
     view_is_not_blank(page, "play_jet")
+
+
+def test_player_draws_a_rigid_body(serve, page, tmp_path):
+    """A recording with a body (issue 12): the player places its mesh every frame without a
+    page error, the fluid and the box in view."""
+    overrides = {"simulation.duration": 0.1, "simulation.output_rate": 50}
+    kapka.simulate(kapka.load_scene("float", overrides), tmp_path / "float.nk")
+    open_gui(page, serve("play", str(tmp_path / "float.nk")))
+    page.get_by_text(re.compile(r"^Frame 0 / 5")).wait_for()
+    page.get_by_role("button", name="+5", exact=True).click()
+    page.get_by_text(re.compile(r"^Frame 5 / 5")).wait_for()
+    view_is_not_blank(page, "play_float")

@@ -172,7 +172,7 @@ def test_an_unstable_run_shows_the_engines_message(serve, page, tmp_path):
     page.keyboard.press("Tab")
     page.get_by_role("button", name="Start", exact=True).click()
     failed = page.locator("p", has_text="Failed:")
-    failed.wait_for(timeout=60_000)
+    failed.wait_for(timeout=180_000)  # a cold start compiles the kernels first
     assert "became unstable at step" in failed.inner_text()
     assert page.get_by_role("button", name="Restart").is_visible()
     with kapka.Recording.open(tmp_path / "simulation.nk") as rec:

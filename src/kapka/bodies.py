@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .meshes import CLEARANCE
 from .sph.boundary.akinci2012 import Akinci2012, boundary_volumes, wall_scale
 from .sph.grid import GridGeometry, NeighbourSearch
 from .sph.kernels import kernel_grad_factor
@@ -129,6 +130,7 @@ def make_body(body, dimension: int, spacing: float, layers: int) -> RigidBody:
         centre = np.asarray(mesh.center_mass, float)
         mesh.apply_translation(-centre)
         inertia = np.asarray(mesh.moment_inertia, float) * density  # per unit density
+        mass = density * volume
         local = meshes.wall_particles(mesh, spacing, layers, outward=False).astype(float)
         orientation = np.array([1.0, 0.0, 0.0, 0.0])  # the mesh is placed already
     else:
@@ -150,7 +152,6 @@ def make_body(body, dimension: int, spacing: float, layers: int) -> RigidBody:
         else:
             share = 0.5 if d == 2 else 0.4
             inertia = share * mass * radius**2 * np.eye(3)
-    mass = density * volume
     if d == 2:  # only the turn about z exists; keep the others finite
         inertia[0, 0] = inertia[1, 1] = inertia[2, 2]
     velocity = np.array([*(body.velocity or [0.0] * d), 0.0, 0.0][:3], float)
@@ -168,12 +169,13 @@ def _box_rows(sides: np.ndarray, d: int, spacing: float, layers: int) -> np.ndar
 
 
 def _ball_rows(radius: float, d: int, spacing: float, layers: int) -> np.ndarray:
-    """Lattice points (about the centre) 0.45 to layers + 0.45 spacings inside the sphere."""
+    """Lattice points (about the centre) CLEARANCE to layers + CLEARANCE spacings inside the
+    sphere, as a mesh's wall (kapka.meshes)."""
     n = int(math.ceil(radius / spacing)) + 1
     axis = (np.arange(-n, n + 1)) * spacing
     grid = np.stack(np.meshgrid(*[axis] * d, indexing="ij"), -1).reshape(-1, d)
     depth = radius - np.linalg.norm(grid, axis=1)
-    points = grid[(depth >= 0.45 * spacing) & (depth <= (layers + 0.45) * spacing)]
+    points = grid[(depth >= CLEARANCE * spacing) & (depth <= (layers + CLEARANCE) * spacing)]
     return np.pad(points, ((0, 0), (0, 3 - d)))
 
 

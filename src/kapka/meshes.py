@@ -176,18 +176,12 @@ def _nearest(points, samples, normals, nbr, count):
 def near_surface(mesh, points: np.ndarray, distance: float) -> np.ndarray:
     """Which points lie closer than ``distance`` to the surface (to its samples a sixth of
     that apart)."""
-    from .sph.grid import GridGeometry, NeighbourSearch
+    from .sph.grid import near_points
 
     if len(points) == 0:
         return np.zeros(0, bool)
     samples, _ = surface_points(mesh, distance / 6.0)
-    lower = np.minimum(samples.min(axis=0), points.min(axis=0)) - distance
-    upper = np.maximum(samples.max(axis=0), points.max(axis=0)) + distance
-    search = NeighbourSearch(GridGeometry.covering(lower, upper, distance / 2, 3), distance)
-    inside_grid, order, start = search.sort(samples.astype(np.float32))
-    near = np.ascontiguousarray(samples[inside_grid][order], np.float32)
-    _, count = search.neighbours(np.asarray(points, np.float32), near, start)
-    return count > 0
+    return near_points(points, samples, distance)
 
 
 def inside(mesh, points: np.ndarray) -> np.ndarray:

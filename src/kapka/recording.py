@@ -170,22 +170,13 @@ class RecordingWriter:
         rows."""
         if frames == 0:
             return
-        table = source["frames"]
-        rows = int(table["offset"][frames - 1] + table["count"][frames - 1])
-        groups = [("frames", frames), ("particles", rows)]
-        groups += [("state/frames", frames), ("state/particles", rows)]
-        tables = [name for name in TABLES if name in self._file]
-        groups += [(name, frames) for name in tables]
-        for name, count in groups:
-            targets = self._file[name]
-            for key in [None] if name in tables else list(targets):
-                ds = targets if key is None else targets[key]
-                src = source[name] if key is None else source[name][key]
-                ds.resize(count, axis=0)
-                for lo in range(0, count, block):
-                    ds[lo : min(lo + block, count)] = src[lo : min(lo + block, count)]
-                ds.flush()
-        self.frames_written, self._rows = frames, rows
+        for name, count in growing(source, frames):
+            ds, src = self._file[name], source[name]
+            ds.resize(count, axis=0)
+            for lo in range(0, count, block):
+                ds[lo : min(lo + block, count)] = src[lo : min(lo + block, count)]
+            ds.flush()
+        self.frames_written, self._rows = frames, particle_rows(source, frames)
 
     def write(self, frame: Frame, particles_lost: int = 0, wall_time: float = 0.0) -> None:
         """Append one frame and flush it to disk."""
@@ -483,20 +474,11 @@ def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = F
         raise RecordingError(f"{target}: write the repaired copy to another file")
     with Recording.open(source) as rec:
         n = rec.frame_count
-        rows = int(rec.frame_table("offset")[-1] + rec.frame_table("count")[-1]) if n else 0
         file = rec._file
         with atomic_output(target) as temp, h5py.File(temp, "w", libver="latest") as out:
             out.attrs.update(dict(file.attrs))
-            for group, count in (("frames", n), ("particles", rows)):
-                for name, ds in file[group].items():
-                    _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
-            if "state" in file:
-                for group, count in (("state/frames", n), ("state/particles", rows)):
-                    for name, ds in file[group].items():
-                        _copy_rows(ds, out, f"{group}/{name}", count).attrs.update(dict(ds.attrs))
-            for name in TABLES:
-                if name in file:
-                    _copy_rows(file[name], out, name, n).attrs.update(dict(file[name].attrs))
+            for name, count in growing(file, n):
+                _copy_rows(file[name], out, name, count).attrs.update(dict(file[name].attrs))
             out.create_dataset("boundary/position", data=rec.boundary)
             status, message = rec.status, rec.message
             summary = file["summary"][:]
@@ -514,6 +496,31 @@ def repair(source: str | os.PathLike, target: str | os.PathLike, force: bool = F
             )
             out.create_dataset("summary", data=summary).attrs["fields"] = ",".join(SUMMARY_FIELDS)
     return n
+
+
+def particle_rows(file: h5py.File, frames: int) -> int:
+    """The particle rows the first ``frames`` frames of ``file`` fill."""
+    if frames == 0:
+        return 0
+    table = file["frames"]
+    return int(table["offset"][frames - 1] + table["count"][frames - 1])
+
+
+def growing(file: h5py.File, frames: int) -> list[tuple[str, int]]:
+    """Every dataset of ``file`` that grows with the frames, and the rows its first
+    ``frames`` frames fill: the frame table, the particle rows, the state groups and the
+    per-frame tables (probes, bodies)."""
+    rows = particle_rows(file, frames)
+    out = []
+    for group, count in (
+        ("frames", frames),
+        ("particles", rows),
+        ("state/frames", frames),
+        ("state/particles", rows),
+    ):
+        if group in file:
+            out += [(f"{group}/{name}", count) for name in file[group]]
+    return out + [(name, frames) for name in TABLES if name in file]
 
 
 def _copy_rows(ds: h5py.Dataset, out: h5py.File, name: str, rows: int) -> h5py.Dataset:

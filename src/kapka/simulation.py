@@ -22,14 +22,8 @@ from .sph.boundary import BOUNDARIES
 from .sph.boundary.akinci2012 import Akinci2012
 from .sph.boundary.combined import Combined
 from .sph.boundary.sampling import count_in_solids, inside_box, obstacle_corners
-from .sph.fields import (
-    FRAME_FIELDS,
-    PARTICLE_FIELDS,
-    STATE_FRAME_FIELDS,
-    STATE_PARTICLE_FIELDS,
-    Field,
-)
-from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows
+from .sph.fields import FRAME_FIELDS, PARTICLE_FIELDS, Field
+from .sph.grid import CELLS_PER_SUPPORT, GridGeometry, NeighbourSearch, gather_rows, near_points
 from .sph.kernels import kernel_constant, kernel_w
 from .sph.material import Material
 from .sph.periodic import inverse, periods, wrap_positions
@@ -348,21 +342,19 @@ class Simulation:
             items.append((scene.container, False))
         for item, closed in items:
             keep &= ~meshes.near_surface(meshes.placed(item, closed), self.x, distance)
-        self._keep(keep)
-        self.initial_count = self.next_id = self.particle_count
-        self.ids = np.arange(self.particle_count, dtype=np.int32)
+        self._start_with(keep)
 
     def _clear_of_bodies(self, distance: float) -> None:
         """Remove the fluid particles inside a body or closer than ``distance`` to one of
         its particles."""
-        keep = np.ones(self.particle_count, bool)
+        keep = ~near_points(self.x, self.body_walls.x, distance)
         for body, item in zip(self.bodies, self.scene.bodies, strict=True):
             keep &= ~body_contains(body, item, self.x, self.dimension)
-        search = NeighbourSearch(self.geometry, distance)
-        points = self.body_walls.x
-        inside, order, start = search.sort(points)
-        _, count = search.neighbours(self.x, np.ascontiguousarray(points[inside][order]), start)
-        self._keep(keep & (count == 0))
+        self._start_with(keep)
+
+    def _start_with(self, keep: np.ndarray) -> None:
+        """Begin with the particles of the mask ``keep`` only, numbered afresh."""
+        self._keep(keep)
         self.initial_count = self.next_id = self.particle_count
         self.ids = np.arange(self.particle_count, dtype=np.int32)
 
@@ -449,14 +441,16 @@ class Simulation:
         self.find_neighbours()
         self.phase("neighbours", t0)
         mat = self.material.with_gravity(self.gravity_at(self.time))
-        held = np.nonzero(self.release > self.time)[0]  # the inlets' layers (kapka.inlets)
-        x_held, v_held = self.x[held], self.v[held]
+        if self.openings:  # the inlets' layers move on their own (kapka.inlets)
+            held = np.nonzero(self.release > self.time)[0]
+            x_held, v_held = self.x[held], self.v[held]
         if self.bodies:
             x_start, v_start = self.x.copy(), self.v.copy()
         dt = self.solver.step(mat, max_dt)
         if self.bodies:
             self._move_bodies(x_start, v_start, dt, mat)
-        self.x[held], self.v[held] = x_held + dt * v_held, v_held
+        if self.openings:
+            self.x[held], self.v[held] = x_held + dt * v_held, v_held
         self.stats.wall_contacts += self.boundary.keep_inside(self.x, self.v)
         if self.material.periodic:  # back through the opposite face; gravity's work along it
             wrap_positions(self.x, self.box_min, self.period)
@@ -641,14 +635,6 @@ class Simulation:
             else None,
             state=self.state(order),
         )
-
-    @property
-    def state_particle_fields(self) -> tuple[Field, ...]:
-        return STATE_PARTICLE_FIELDS + self.solver.state_fields()
-
-    @property
-    def state_frame_fields(self) -> tuple[Field, ...]:
-        return STATE_FRAME_FIELDS + self.solver.state_values
 
     def state(self, order: np.ndarray) -> dict:
         """What a continuation needs beyond the frame: per particle (in id ``order``) its

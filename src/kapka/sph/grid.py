@@ -262,6 +262,19 @@ def cells_within_reach(geometry: GridGeometry, x: np.ndarray) -> np.ndarray:
     return mask
 
 
+def near_points(xq: np.ndarray, xs: np.ndarray, distance: float) -> np.ndarray:
+    """Which points of ``xq`` (n, 3) lie closer than ``distance`` to a point of ``xs``."""
+    if len(xq) == 0 or len(xs) == 0:
+        return np.zeros(len(xq), bool)
+    lower = np.minimum(xq.min(axis=0), xs.min(axis=0)) - distance
+    upper = np.maximum(xq.max(axis=0), xs.max(axis=0)) + distance
+    search = NeighbourSearch(GridGeometry.covering(lower, upper, distance / 2, 3), distance)
+    inside, order, start = search.sort(np.asarray(xs, np.float32))
+    near = np.ascontiguousarray(np.asarray(xs, np.float32)[inside][order])
+    _, count = search.neighbours(np.asarray(xq, np.float32), near, start)
+    return count > 0
+
+
 class NeighbourSearch:
     """Neighbour lists within radius h of one point set against a sorted point set.
 

@@ -52,9 +52,8 @@ class Akinci2012:
         points = np.concatenate(parts)
         self.h, self.sigma = material.h, material.sigma
         self.search = NeighbourSearch(geometry, material.h)
-        inside, order, start = self.search.sort(points)
-        points = np.ascontiguousarray(points[inside][order])
-        nbr, count = self.search.neighbours(points, points, start)
+        self.place(points, np.zeros(len(points), np.float32))  # sorted: their volumes next
+        nbr, count = self.search.neighbours(self.x, self.x, self._start)
         gamma = wall_scale(
             material.dimension,
             diameter,
@@ -62,7 +61,8 @@ class Akinci2012:
             layers,
             material.mass / material.rest_density,
         )
-        self.place(points, gamma * boundary_volumes(points, nbr, count, 1.0 / self.h, self.sigma))
+        volumes = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
+        self.volume = volumes.astype(np.float32)
 
     def place(self, points: np.ndarray, volumes: np.ndarray) -> np.ndarray:
         """Take ``points`` (n, 3) with their ``volumes`` as the boundary particles, sorted

@@ -2,6 +2,8 @@
 hydrostatic pressure, poured water does not get through a mesh obstacle, a mesh fills with
 fluid, and a bad mesh is a one-line error."""
 
+import importlib.resources
+
 import numpy as np
 import pytest
 from helpers import assert_one_line_error, kapka_cli
@@ -100,3 +102,21 @@ def test_mesh_errors_are_one_line(tmp_path):
         "cube", {"container.mesh": str(open_mesh), "simulation.duration": 0.01}
     )
     assert scene.container.mesh == str(open_mesh)
+
+
+def test_mesh_paths_are_found_beside_the_scene_file(tmp_path):
+    """A relative mesh path means the scene file's folder, for every item that takes a mesh,
+    and the scene keeps it absolute (so a recording's scene still finds it)."""
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    (folder / "lump.obj").write_text(
+        (importlib.resources.files("kapka.data") / "meshes" / "blob.obj").read_text()
+    )
+    (folder / "lumps.toml").write_text(
+        kapka.scene.builtin_scene_text("cube")
+        + '\n[[obstacles]]\nmesh = "lump.obj"\ntranslate = [0.3, 0.1, 0.3]\n'
+        + '\n[[bodies]]\nmesh = "lump.obj"\ntranslate = [0.3, 0.5, 0.3]\ndensity = 500.0\n'
+    )
+    scene = kapka.load_scene(folder / "lumps.toml")
+    assert scene.obstacles[0].mesh == scene.bodies[0].mesh == str((folder / "lump.obj").resolve())
+    assert [where for where, _, _ in scene.mesh_items()] == ["obstacles.0", "bodies.0"]

@@ -60,9 +60,8 @@ def scene_from_dict(data: dict, label: str = "<scene>", folder: Path | None = No
     """The scene of TOML data, checked; its mesh files are found relative to ``folder``."""
     scene = _build(Scene, data, label, "")
     scene.source = label
-    for item in [scene.container, *scene.obstacles, *scene.blocks]:
-        if item.mesh is not None:
-            item.mesh = resolve(item.mesh, folder)
+    for _, item, _ in scene.mesh_items():
+        item.mesh = resolve(item.mesh, folder)
     check_scene(scene, label)
     return scene
 

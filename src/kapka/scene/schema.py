@@ -304,6 +304,14 @@ class Scene:
         """The obstacles that are meshes."""
         return [o for o in self.obstacles if o.mesh is not None]
 
+    def mesh_items(self) -> list[tuple[str, MeshPlacement, bool]]:
+        """Every item placed from a mesh file: (its key, the item, whether its mesh must be
+        closed: all but the container's)."""
+        items = [("container", self.container, False)]
+        for key in ("obstacles", "blocks", "bodies"):
+            items += [(f"{key}.{i}", item, True) for i, item in enumerate(getattr(self, key))]
+        return [(where, item, closed) for where, item, closed in items if item.mesh is not None]
+
     def probe_names(self) -> list[str]:
         """Column names of the probes: their name, else kind and number."""
         return [p.name or f"{p.kind}_{i}" for i, p in enumerate(self.probes)]

@@ -87,13 +87,7 @@ def _check_meshes(scene: Scene, label: str) -> None:
     3 components."""
     from ..meshes import MeshError, placed  # here: kapka.meshes needs trimesh
 
-    items = [("container", scene.container, False)]
-    items += [(f"obstacles.{i}", o, True) for i, o in enumerate(scene.obstacles)]
-    items += [(f"blocks.{i}", b, True) for i, b in enumerate(scene.blocks)]
-    items += [(f"bodies.{i}", b, True) for i, b in enumerate(scene.bodies)]
-    for where, item, closed in items:
-        if item.mesh is None:
-            continue
+    for where, item, closed in scene.mesh_items():
         if scene.dimension != 3:
             raise SceneError(f"{label}: {where}.mesh: meshes need a 3D scene")
         _check_length(item.rotate, 3, label, where + ".rotate")

@@ -82,13 +82,18 @@ def placed(item, closed: bool):
     return mesh
 
 
-def solids(scene) -> list:
-    """The meshes that stand in a scene, placed: its mesh obstacles and its container's
-    mesh (for the GUI, the renderer and the USD export)."""
-    out = [placed(o, True) for o in scene.obstacles if o.mesh is not None]
+def walls(scene) -> list[tuple]:
+    """The meshes that stand in a scene, placed, each with whether its wall lies in front of
+    its surface (``outward``: the container's) or behind it (an obstacle's)."""
+    out = [(placed(o, True), False) for o in scene.solid_meshes]
     if scene.container.mesh is not None:
-        out.append(placed(scene.container, False))
+        out.append((placed(scene.container, False), True))
     return out
+
+
+def solids(scene) -> list:
+    """The meshes of :func:`walls` alone (for the GUI, the renderer and the USD export)."""
+    return [mesh for mesh, _ in walls(scene)]
 
 
 def vertex_normals(mesh) -> np.ndarray:

@@ -223,7 +223,7 @@ class Simulation:
             scene, self.geometry, self.material, diameter
         )
         has_meshes = scene.container.mesh is not None or scene.solid_meshes
-        if has_meshes and scene.walls.method == "koschier2017":  # the meshes as particles
+        if has_meshes and not self.boundary.samples_meshes:  # the meshes as particles
             particles = Akinci2012(scene, self.geometry, self.material, diameter, boxes=False)
             self.boundary = Combined(self.boundary, particles)
         layers = scene.walls.layers
@@ -336,12 +336,9 @@ class Simulation:
 
     def _clear_of_meshes(self, distance: float) -> None:
         """Remove the fluid particles closer than ``distance`` to a mesh's surface."""
-        scene, keep = self.scene, np.ones(self.particle_count, bool)
-        items = [(o, True) for o in scene.solid_meshes]
-        if scene.container.mesh is not None:
-            items.append((scene.container, False))
-        for item, closed in items:
-            keep &= ~meshes.near_surface(meshes.placed(item, closed), self.x, distance)
+        keep = np.ones(self.particle_count, bool)
+        for mesh in meshes.solids(self.scene):
+            keep &= ~meshes.near_surface(mesh, self.x, distance)
         self._start_with(keep)
 
     def _clear_of_bodies(self, distance: float) -> None:

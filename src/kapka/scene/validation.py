@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 
+from ..sph.solvers import SOLVERS
 from .schema import Scene, SceneError
 
 # Rough memory one fluid particle needs while simulating: state, sort buffers and its neighbour
@@ -41,8 +42,8 @@ def check_scene(scene: Scene, label: str) -> None:
     c = scene.container
     for i, box in enumerate(scene.outlets):
         _check_box(box.min, box.max, d, label, f"outlets.{i}")
-    for i, inlet in enumerate(scene.inlets):
-        _check_inlet(scene, inlet, label, f"inlets.{i}")
+    for i in range(len(scene.inlets)):
+        _check_inlet(scene, i, label)
     for i, body in enumerate(scene.bodies):
         _check_body(scene, body, label, f"bodies.{i}")
     for i, block in enumerate(scene.blocks):
@@ -104,11 +105,12 @@ def _check_body(scene: Scene, body, label: str, where: str) -> None:
     d = scene.dimension
     if (body.density is None) == (body.mass is None):
         raise SceneError(f"{label}: {where}: give either density or mass")
-    if scene.simulation.solver != "wcsph":
+    if not SOLVERS[scene.simulation.solver].couples_bodies:
+        coupling = " or ".join(name for name, s in SOLVERS.items() if s.couples_bodies)
         raise SceneError(
-            f"{label}: {where}: rigid bodies need simulation.solver = wcsph (DFSPH and IISPH "
-            "meet a moving body as a wall at rest, and at their long steps a light body is "
-            "thrown out of the water)"
+            f"{label}: {where}: rigid bodies need simulation.solver = {coupling} (DFSPH and "
+            "IISPH meet a moving body as a wall at rest, and at their long steps a light body "
+            "is thrown out of the water)"
         )
     if body.velocity is not None:
         _check_length(body.velocity, d, label, where + ".velocity")
@@ -128,11 +130,11 @@ def _check_body(scene: Scene, body, label: str, where: str) -> None:
             )
 
 
-def _check_inlet(scene: Scene, inlet, label: str, where: str) -> None:
+def _check_inlet(scene: Scene, index: int, label: str) -> None:
     """An inlet has a velocity and its opening lies inside the container."""
     from ..inlets import openings  # here: kapka.inlets imports the scene package
 
-    d = scene.dimension
+    d, inlet, where = scene.dimension, scene.inlets[index], f"inlets.{index}"
     _check_length(inlet.centre, d, label, where + ".centre")
     _check_length(inlet.velocity, d, label, where + ".velocity")
     if not any(inlet.velocity):
@@ -144,7 +146,7 @@ def _check_inlet(scene: Scene, inlet, label: str, where: str) -> None:
             f"{label}: {where}.stop: {inlet.stop:g} s must come after start = {inlet.start:g} s"
         )
     c = scene.container
-    opening = openings(scene)[int(where.rsplit(".", 1)[1])]
+    opening = openings(scene)[index]
     behind = opening.points - scene.support_radius * opening.normal  # where its layers start
     points = np.concatenate([opening.points, behind])[:, :d]
     for axis in range(d):

@@ -17,7 +17,9 @@ The three write ``out`` (and ``grad``) only where ``count`` > 0, and the fluid k
 them only there: most particles are far from a wall, and touching their rows cost the WCSPH
 step 1% (measured on the 28k-particle dam break).
 
-Each class also names itself: ``title`` (the scene field's description) and ``label`` (the
+Each class says whether it builds the scene's mesh walls itself (``samples_meshes``; if
+not, the simulation adds them as boundary particles, kapka.sph.boundary.combined) and names
+itself: ``title`` (the scene field's description) and ``label`` (the
 benchmark's rows). Register a new method in ``BOUNDARIES``; ``walls.method`` of a scene picks
 it.
 """

@@ -38,6 +38,7 @@ class Akinci2012:
 
     title = "boundary particles, Akinci et al. 2012"
     label = "Akinci particles"  # in benchmark rows
+    samples_meshes = True  # the scene's mesh walls are among its particles
 
     def __init__(
         self, scene, geometry: GridGeometry, material: Material, diameter: float, boxes=True
@@ -115,14 +116,10 @@ class Akinci2012:
 def mesh_walls(scene, diameter: float, layers: int) -> np.ndarray:
     """The boundary particles of the scene's mesh obstacles (behind their surface) and of its
     container's mesh (in front of it), kapka.meshes; (n, 3)."""
-    from ...meshes import placed, wall_particles
+    from ...meshes import wall_particles, walls
 
     parts = [np.zeros((0, 3), np.float32)]
-    for obstacle in scene.solid_meshes:
-        parts.append(wall_particles(placed(obstacle, True), diameter, layers, outward=False))
-    if scene.container.mesh is not None:
-        mesh = placed(scene.container, False)
-        parts.append(wall_particles(mesh, diameter, layers, outward=True))
+    parts += [wall_particles(mesh, diameter, layers, out) for mesh, out in walls(scene)]
     return np.concatenate(parts)
 
 

@@ -60,6 +60,7 @@ class Koschier2017:
 
     title = "the solids' kernel integral, a density map, Koschier & Bender 2017"
     label = "density map"  # in benchmark rows
+    samples_meshes = False  # boxes only: kapka.sph.boundary.combined adds mesh particles
 
     def __init__(self, scene, geometry: GridGeometry, material: Material, diameter: float):
         d = material.dimension

@@ -15,7 +15,8 @@ A solver declares, as class attributes:
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
 - ``carried``: names of its per-particle arrays that must follow the particles when sorted
   (its warm start), recorded with every frame as the state a continuation restores;
-- ``state_values``: the per-frame numbers of that state (:meth:`state` and :meth:`restore`).
+- ``state_values``: the per-frame numbers of that state (:meth:`state` and :meth:`restore`);
+- ``couples_bodies``: whether a scene with rigid bodies may use it.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class Solver:
     particle_fields: ClassVar[tuple[Field, ...]] = ()
     carried: ClassVar[tuple[str, ...]] = ()
     state_values: ClassVar[tuple[Field, ...]] = ()
+    couples_bodies: ClassVar[bool] = False  # moves rigid bodies with the fluid (kapka.bodies)
 
     def __init__(self, sim, settings=None):
         self.sim = sim

@@ -89,6 +89,7 @@ class WCSPH(Solver):
     name = "wcsph"
     title = "Becker & Teschner 2007"
     Settings = WCSPHSettings
+    couples_bodies = True  # the fluid's own wall forces act back on the bodies, step for step
 
     def __init__(self, sim, settings: WCSPHSettings | None = None):
         settings = settings or WCSPHSettings()

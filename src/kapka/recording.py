@@ -369,9 +369,14 @@ class Recording:
                 for name, ds in self._frames.items()
                 if name not in FRAME_PLACEMENT
             },
-            bodies=self._file["bodies"][index] if "bodies" in self._file else None,
+            bodies=self.body_poses(index),
             state=self._state(index, start, stop) if state else None,
         )
+
+    def body_poses(self, index: int) -> np.ndarray | None:
+        """The rigid bodies' poses (k, 7: centre, orientation quaternion) at frame
+        ``index``, read without its particles; None in a scene without bodies."""
+        return self._file["bodies"][index] if "bodies" in self._file else None
 
     def _state(self, index: int, start: int, stop: int) -> dict | None:
         """The frame's state group rows, with its lost particles and wall time, or None

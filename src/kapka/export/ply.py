@@ -91,7 +91,7 @@ def export_ply(
     for done, index in enumerate(frames, 1):
         write_ply(folder / names[index], particle_properties(read_particles(recording, index)))
         if scene.bodies:
-            shapes = posed_shapes(scene, recording.frame(index).bodies)
+            shapes = posed_shapes(scene, recording.body_poses(index))
             for k, (vertices, triangles, normals) in enumerate(shapes):
                 path = folder / names[index].replace(stem, f"{stem}_body{k}", 1)
                 write_ply(path, mesh_properties(vertices, normals), triangles)

@@ -225,7 +225,7 @@ class Renderer:
         else:
             self._show_points(particles)
         self.caption.SetInput(f"{self.recording.scene.name}   t = {particles.time:.3f} s")
-        poses = self.recording.frame(index).bodies if self.bodies else None
+        poses = self.recording.body_poses(index) if self.bodies else None
         for actor, pose in zip(self.bodies, poses if poses is not None else [], strict=False):
             actor.SetUserMatrix(_pose_matrix(pose))
         self.window.Render()

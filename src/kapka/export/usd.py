@@ -128,7 +128,7 @@ def export_usd(
         points = stage.points()
         for done, index in enumerate(frames, 1):
             add_particles(points, index, read_particles(recording, index), diameter)
-            poses = recording.frame(index).bodies if bodies else None
+            poses = recording.body_poses(index) if bodies else None
             for (move, turn), pose in zip(bodies, poses if poses is not None else [], strict=False):
                 move.Set(Gf.Vec3d(*pose[:3]), index)
                 turn.Set(Gf.Quatf(*pose[3:]), index)

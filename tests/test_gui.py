@@ -5,6 +5,7 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -53,6 +54,8 @@ def serve(tmp_path):
         processes.append(proc)
         for line in proc.stdout:
             if line.startswith("kapka GUI: open "):
+                # keep reading what it prints, so that a full pipe never blocks the server
+                threading.Thread(target=proc.stdout.read, daemon=True).start()
                 return line.split()[3]
         raise AssertionError("the GUI did not start")
 

@@ -241,6 +241,11 @@ def _add_export_parsers(sub) -> None:
         p.add_argument("--frames", metavar="START:STOP:STEP", help=frames_help)
         p.add_argument("--force", action="store_true", help="overwrite existing output")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument(
+            "--progress-json",
+            action="store_true",
+            help="progress as JSON lines on stdout (for programs such as the GUI)",
+        )
 
 
 def _add_options(parser, cls, title: str, flags: dict | None = None) -> None:
@@ -772,9 +777,10 @@ def _require_export() -> None:
 
 
 class _FrameBar:
-    """A progress bar over frames on stderr (rich), or nothing with --quiet."""
+    """A progress bar over frames on stderr (rich), nothing with --quiet, or JSON lines
+    ``{"done": k, "total": n}`` on stdout with --progress-json."""
 
-    def __init__(self, label: str, quiet: bool):
+    def __init__(self, label: str, quiet: bool, json_lines: bool = False):
         from rich.console import Console
         from rich.progress import (
             BarColumn,
@@ -784,7 +790,8 @@ class _FrameBar:
             TimeRemainingColumn,
         )
 
-        self.console = Console(stderr=True, quiet=quiet)
+        self.json_lines = json_lines
+        self.console = Console(stderr=True, quiet=quiet or json_lines)
         self.bar = Progress(
             TextColumn(f"[bold]{label}"),
             BarColumn(),
@@ -794,7 +801,7 @@ class _FrameBar:
             TextColumn("ETA"),
             TimeRemainingColumn(),
             console=self.console,
-            disable=quiet,
+            disable=quiet or json_lines,
         )
         self.task = None
         self.done = 0
@@ -808,6 +815,8 @@ class _FrameBar:
             self.bar.__exit__(*exc)
 
     def __call__(self, done: int, total: int) -> None:
+        if self.json_lines:
+            print(json.dumps({"done": done, "total": total}), flush=True)
         if self.task is None:
             self.bar.__enter__()
             self.task = self.bar.add_task("", total=total, rate="")
@@ -826,7 +835,10 @@ def _run_export(label: str, args, work):
     from .recording import Recording, RecordingError
 
     try:
-        with Recording.open(args.file) as rec, _FrameBar(label, args.quiet) as bar:
+        with (
+            Recording.open(args.file) as rec,
+            _FrameBar(label, args.quiet, args.progress_json) as bar,
+        ):
             selected = select_frames(args.frames, len(rec))
             out = work(rec, selected, bar)
             return out, bar.done, bar.seconds

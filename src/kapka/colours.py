@@ -1,6 +1,8 @@
-"""Colour maps shared by the GUI and the renderer (no dependencies beyond NumPy)."""
+"""Colour maps and colour ranges shared by the GUI and the renderer."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -24,6 +26,7 @@ VIRIDIS = np.array(
 COLOUR_BY = ("speed", "density", "none")
 UNITS = {"speed": "m/s", "density": "kg/m^3"}
 WATER = (40, 110, 200)  # the colour of particles coloured by nothing
+DENSITY_SPAN = 0.05  # the density scale spans rest density -5 % .. +5 %
 
 
 def colour_map(values: np.ndarray, low: float, high: float) -> np.ndarray:
@@ -33,3 +36,18 @@ def colour_map(values: np.ndarray, low: float, high: float) -> np.ndarray:
     i = np.minimum(x.astype(int), len(VIRIDIS) - 2)
     f = (x - i)[:, None]
     return ((1 - f) * VIRIDIS[i] + f * VIRIDIS[i + 1]).astype(np.uint8)
+
+
+def default_range(scene, colour_by: str) -> tuple[float, float]:
+    """The fixed colour range of a scene's runs, the same before, during and after the run:
+    speed from 0 to the fastest speed the scene sets up (a fall through the container,
+    sqrt(2 |g| H), or its blocks', bodies' and inlets' velocities; 1 m/s if none), density
+    rest density +- DENSITY_SPAN."""
+    if colour_by == "density":
+        rho0 = scene.fluid.rest_density
+        return rho0 * (1 - DENSITY_SPAN), rho0 * (1 + DENSITY_SPAN)
+    given = [item.velocity for item in [*scene.blocks, *scene.bodies] if item.velocity]
+    given += [inlet.velocity for inlet in scene.inlets]
+    speeds = [math.sqrt(2 * scene.gravity_size * scene.fall_height())]
+    speeds += [math.hypot(*v) for v in given]
+    return 0.0, max(speeds) or 1.0

@@ -145,6 +145,35 @@ def particle_volume(dimension: int, diameter: float, h: float) -> float:
     return 1.0 / sum(kernel_w(float(ri), 1.0 / h, sigma) for ri in r)
 
 
+def initial_fluid(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (n, 3) of the fluid particles a run of ``scene`` starts from:
+    its blocks' lattices, less what lies inside the solids."""
+    d, spacing = scene.dimension, scene.spacing
+    blocks, velocities = [], []
+    for block in scene.blocks:
+        if block.mesh is not None:
+            points = meshes.fill(meshes.placed(block, True), spacing)
+        else:
+            lower, upper = scene.block_corners(block)
+            points = lattice(lower, upper, spacing, block.count)
+        blocks.append(points)
+        vel = np.zeros_like(points)
+        vel[:, :d] = block.velocity or [0.0] * d
+        velocities.append(vel)
+    x = np.concatenate(blocks) if blocks else np.zeros((0, 3), np.float32)
+    v = np.concatenate(velocities) if blocks else np.zeros((0, 3), np.float32)
+    keep = np.ones(x.shape[0], bool)
+    for obstacle in scene.boxes:
+        keep &= ~inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
+    for obstacle in scene.solid_meshes:
+        keep &= ~meshes.inside(meshes.placed(obstacle, True), x)
+    if scene.container.mesh is not None:  # a closed container mesh holds the fluid
+        container = meshes.placed(scene.container, False)
+        if container.is_watertight:
+            keep &= meshes.inside(container, x)
+    return x[keep], v[keep]
+
+
 class Simulation:
     """A running simulation of one scene: the particles, the loop and the checks; the
     scene's solver (``simulation.solver``) does each step's physics."""
@@ -256,32 +285,9 @@ class Simulation:
     # ------------------------------------------------------------------ set-up
 
     def _init_fluid(self) -> None:
-        scene, d = self.scene, self.dimension
-        spacing = scene.spacing
-        blocks, velocities = [], []
-        for block in scene.blocks:
-            if block.mesh is not None:
-                points = meshes.fill(meshes.placed(block, True), spacing)
-            else:
-                lower, upper = scene.block_corners(block)
-                points = lattice(lower, upper, spacing, block.count)
-            blocks.append(points)
-            vel = np.zeros_like(points)
-            vel[:, :d] = block.velocity or [0.0] * d
-            velocities.append(vel)
-        x = np.concatenate(blocks) if blocks else np.zeros((0, 3), np.float32)
-        v = np.concatenate(velocities) if blocks else np.zeros((0, 3), np.float32)
-        keep = np.ones(x.shape[0], bool)
-        for obstacle in scene.boxes:
-            keep &= ~inside_box(x, obstacle.min, obstacle.max, margin=0.25 * spacing)
-        for obstacle in scene.solid_meshes:
-            keep &= ~meshes.inside(meshes.placed(obstacle, True), x)
-        if scene.container.mesh is not None:  # a closed container mesh holds the fluid
-            container = meshes.placed(scene.container, False)
-            if container.is_watertight:
-                keep &= meshes.inside(container, x)
-        self.x = np.ascontiguousarray(x[keep])
-        self.v = np.ascontiguousarray(v[keep])
+        x, v = initial_fluid(self.scene)
+        self.x = np.ascontiguousarray(x)
+        self.v = np.ascontiguousarray(v)
         self.ids = np.arange(self.x.shape[0], dtype=np.int32)
         n = self.x.shape[0]
         self.a = np.zeros((n, 3), np.float32)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..bodies import body_shape, rotation_matrix
-from ..colours import UNITS, WATER, colour_map
+from ..colours import UNITS, WATER, colour_map, default_range
 from ..files import atomic_output
 from ..geometry import box_corners, to_3d
 from ..meshes import solids, vertex_normals
@@ -73,7 +73,6 @@ class Renderer:
         recording: Recording,
         view: View,
         surface_options: SurfaceOptions | None = None,
-        frames: range | None = None,
     ):
         view.check()
         if view.surface and recording.dimension != 3:
@@ -117,7 +116,7 @@ class Renderer:
         if view.surface:
             self._style_surface()
         else:
-            self._style_particles(frames)
+            self._style_particles()
         renderer.AddActor(self.actor)
         self.caption = _caption(view.height)
         renderer.AddViewProp(self.caption)
@@ -132,7 +131,7 @@ class Renderer:
         look.SetSpecularPower(30)
         self.mapper.ScalarVisibilityOff()
 
-    def _style_particles(self, frames: range | None) -> None:
+    def _style_particles(self) -> None:
         look, mapper, colour_by = self.actor.GetProperty(), self.mapper, self.view.colour_by
         look.SetRenderPointsAsSpheres(True)
         look.SetPointSize(self.point_size)
@@ -140,7 +139,7 @@ class Renderer:
         if colour_by not in UNITS:
             mapper.ScalarVisibilityOff()
             return
-        low, high = self.view.value_range or self._default_range(frames)
+        low, high = self.view.value_range or default_range(self.recording.scene, colour_by)
         self.lookup = _viridis(low, high)
         mapper.SetLookupTable(self.lookup)
         mapper.SetScalarRange(low, high)
@@ -181,23 +180,6 @@ class Renderer:
         camera.SetViewUp(0.0, 1.0, 0.0)
         self.renderer.ResetCameraClippingRange()
         return view.height / (2 * distance * tan_half)
-
-    def _default_range(self, frames: range | None) -> tuple[float, float]:
-        """Speed: 0 to sqrt(2 |g| H), the speed of a fall through the container (H along g);
-        otherwise the 1st to 99th percentile over up to 20 of the frames to be drawn."""
-        scene, view = self.recording.scene, self.view
-        if view.colour_by == "speed" and scene.gravity_size > 0:
-            return 0.0, math.sqrt(2 * scene.gravity_size * scene.fall_height())
-        frames = frames if frames is not None else range(len(self.recording))
-        picks = frames[:: max(1, len(frames) // 20)]
-        values = np.concatenate([self._values(read_particles(self.recording, i)) for i in picks])
-        low, high = np.percentile(values, [1, 99]) if len(values) else (0.0, 1.0)
-        if view.colour_by == "speed":
-            low = 0.0
-        return float(low), float(max(high, low + 1e-6))
-
-    def _values(self, particles) -> np.ndarray:
-        return particles.speed if self.view.colour_by == "speed" else particles.density
 
     def _legend(self) -> vtkScalarBarActor:
         bar = vtkScalarBarActor()
@@ -384,7 +366,7 @@ def render_picture(
     if path.suffix.lower() != ".png":
         raise ExportError(f"{path}: a picture is written as .png")
     check_file(path, force)
-    renderer = Renderer(recording, view, surface_options, range(index, index + 1))
+    renderer = Renderer(recording, view, surface_options)
     try:
         renderer.save_png(renderer.render(index), path)
     finally:
@@ -420,7 +402,7 @@ def render_movie(
             frames, fps = frames[::thin], fps / thin
     if not 0 < fps <= 240:
         raise ExportError(f"--fps {fps:g}: choose 1 to 240 frames per second")
-    renderer = Renderer(recording, view, surface_options, frames)
+    renderer = Renderer(recording, view, surface_options)
     try:
         with atomic_output(path) as temp:
             writer = imageio_ffmpeg.write_frames(

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import viser
 
+from .browser import Browser
 from .play_tab import PlayTab
 from .simulate_tab import SimulateTab
 from .view import FluidView
@@ -26,6 +27,9 @@ class App:
         self.directory = Path(directory).resolve()
         self.server = viser.ViserServer(host=host, port=port, label="kapka", verbose=False)
         self.server.scene.set_up_direction("+y")
+        # docked, the panel takes its own strip: the 3D view (and the camera's aim) is the rest
+        self.server.gui.main_panel.dock_right()
+        self.browser = Browser(self.server.gui)
         self.view = FluidView(self.server)
         tabs = self.server.gui.add_tab_group()
         order = ("play", "simulate") if play_first else ("simulate", "play")
@@ -35,18 +39,19 @@ class App:
                     self.play = PlayTab(self.server, self.view, self.directory)
                 else:
                     self.simulate = SimulateTab(
-                        self.server, self.view, self.directory, open_in_player=self._open_in_player
+                        self.server,
+                        self.view,
+                        self.directory,
+                        open_in_player=self._open_in_player,
+                        finished=lambda path: self.play.update_list(),
                     )
         self.server.on_client_connect(self.view.aim)
-        self.play.update_list(select=play_file)
+        self.play.update_list(select=play_file, claim=play_first)
         self.url = f"http://{host}:{self.server.get_port()}"
 
     def _open_in_player(self, path: Path) -> None:
         self.play.open(path)
-        for client in self.server.get_clients().values():
-            client.add_notification(
-                "Opened in the player", f"{path.name}: see the Play tab.", auto_close_seconds=5.0
-            )
+        self.browser.show_tab("Play")
 
     def serve_forever(self) -> None:
         try:

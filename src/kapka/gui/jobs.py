@@ -1,8 +1,9 @@
-"""A simulation running in the background as ``kapka simulate`` in a worker process.
+"""Work running in the background as a ``kapka`` command in a worker process.
 
-The worker writes the recording exactly as the command line does; the GUI follows it through
-the JSON progress lines on the worker's stdout and the recording itself (read live). A worker
-process keeps the page responsive whatever the kernels do, and Stop is a plain Ctrl-C.
+The worker writes its files exactly as the command line does; the GUI follows it through the
+JSON progress lines on the worker's stdout (``--progress-json``) and its one-line error on
+stderr. A worker process keeps the page responsive whatever the kernels do, and Stop is a
+plain Ctrl-C.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import signal
 import subprocess
 import sys
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 
@@ -21,43 +22,35 @@ class JobState:
     """What the GUI shows about a job; updated by the job's reader threads."""
 
     status: str = "starting"  # starting | running | completed | stopped | failed
-    time: float = 0.0
+    time: float = 0.0  # a simulation: simulated time so far, of duration
     duration: float = 0.0
     steps: int = 0
     steps_per_s: float = 0.0
     particles: int = 0
     eta_s: float | None = None
+    done: int = 0  # an export: frames written, of total
+    total: int = 0
     message: str = ""
     summary: list[str] = field(default_factory=list)
 
+    @property
+    def fraction(self) -> float:
+        """How far the job is, 0 to 1."""
+        if self.duration:
+            return min(1.0, self.time / self.duration)
+        return self.done / self.total if self.total else 0.0
 
-class SimulationJob:
-    """``kapka simulate SCENE -o OUTPUT --set ...`` in a subprocess."""
 
-    def __init__(
-        self,
-        scene: str,
-        output: Path,
-        overrides: list[str],
-        force: bool = True,
-        cwd: Path | None = None,
-    ):
-        self.output = Path(output)
+FIELDS = {f.name for f in fields(JobState)} - {"status", "message", "summary"}
+
+
+class WorkerJob:
+    """``python -m kapka ARGS... --progress-json`` in a subprocess."""
+
+    def __init__(self, args: list[str], output: Path | None = None, cwd: Path | None = None):
+        self.output = Path(output) if output is not None else None
         self.state = JobState()
-        command = [
-            sys.executable,
-            "-m",
-            "kapka",
-            "simulate",
-            scene,
-            "-o",
-            str(output),
-            "--progress-json",
-        ]
-        for item in overrides:
-            command += ["--set", item]
-        if force:
-            command.append("--force")
+        command = [sys.executable, "-m", "kapka", *args, "--progress-json"]
         self.process = subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd
         )
@@ -72,14 +65,10 @@ class SimulationJob:
         for line in self.process.stdout:
             line = line.strip()
             if line.startswith("{"):
-                data = json.loads(line)
                 s = self.state
-                s.time, s.duration, s.steps = data["time"], data["duration"], data["steps"]
-                s.steps_per_s, s.particles, s.eta_s = (
-                    data["steps_per_s"],
-                    data["particles"],
-                    data["eta_s"],
-                )
+                for key, value in json.loads(line).items():
+                    if key in FIELDS:  # the figures the GUI shows; solvers add their own
+                        setattr(s, key, value)
                 if s.status == "starting":
                     s.status = "running"
             elif line:
@@ -104,6 +93,23 @@ class SimulationJob:
         return self.state
 
     def stop(self) -> None:
-        """Stop like Ctrl-C: the worker closes the recording with the frames so far."""
+        """Stop like Ctrl-C: a simulation closes its recording with the frames so far."""
         if self.running:
             self.process.send_signal(signal.SIGINT)
+
+
+class SimulationJob(WorkerJob):
+    """``kapka simulate SCENE -o OUTPUT --set ...``."""
+
+    def __init__(
+        self,
+        scene: str,
+        output: Path,
+        overrides: list[str],
+        force: bool = True,
+        cwd: Path | None = None,
+    ):
+        args = ["simulate", scene, "-o", str(output)]
+        for item in overrides:
+            args += ["--set", item]
+        super().__init__(args + (["--force"] if force else []), output, cwd)

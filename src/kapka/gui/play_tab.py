@@ -1,4 +1,4 @@
-"""The Play tab: choose a recording and replay it frame by frame, read from disk on demand."""
+"""The Play tab: choose a recording and replay it frame by frame, read ahead from disk."""
 
 from __future__ import annotations
 
@@ -7,16 +7,20 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import viser
 
-from ..colours import COLOUR_BY
 from ..recording import Recording, RecordingError
+from .export_panel import ExportPanel
+from .playback import FrameReader, PlayClock
 from .view import FluidView
 
 DEFAULT_FILE = "simulation.nk"
 STEP = 5  # frames per back / forward press, as in the original program
-MAX_REDRAWS = 30.0  # view updates per second at most; faster playback skips frames
+MAX_REDRAWS = 60.0  # view updates per second at most; faster playback skips frames
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
+LIST_INTERVAL = 2.0  # s between looks at the folder for new recordings
+FIT_FRAMES = 20  # frames sampled for "Fit to the recording"
 
 
 @dataclass
@@ -40,24 +44,43 @@ def list_recordings(directory: Path) -> list[Listing]:
                 f"{path.name} · {info.particles:,} particles · {info.frames} frames · "
                 f"{info.simulated_time:.2f} s{note}"
             )
-        except RecordingError:
+        except (RecordingError, OSError):
             label = f"{path.name} · unreadable"
         found.append(Listing(path, label, path.stat().st_mtime))
     return sorted(found, key=lambda item: -item.modified)
 
 
+def percentile_range(reader: FrameReader, colour_by: str) -> tuple[float, float]:
+    """The 1st to 99th percentile of speed or density over up to FIT_FRAMES frames."""
+    count = reader.recording.frame_count
+    picks = range(0, count, max(1, count // FIT_FRAMES))
+    values = []
+    for index in picks:
+        frame = reader.frame(index)
+        values.append(
+            np.linalg.norm(frame.velocity, axis=1) if colour_by == "speed" else frame.density
+        )
+    values = np.concatenate(values) if values else np.zeros(1)
+    low, high = np.percentile(values, [1, 99]) if len(values) else (0.0, 1.0)
+    return (0.0 if colour_by == "speed" else float(low)), float(high)
+
+
 class PlayTab:
-    """Recording chooser, transport controls, frame slider and the playback thread."""
+    """Recording chooser, transport controls, frame slider, export and the playback thread."""
 
     def __init__(self, server: viser.ViserServer, view: FluidView, directory: Path):
         self.server, self.view, self.directory = server, view, directory
         self.recording: Recording | None = None
+        self.reader: FrameReader | None = None
         self.index = 0
         self.playing = False
+        self.clock = PlayClock()
         self._lock = threading.RLock()
         self._setting_slider = False
         self._rate = 1.0
         self._frames_known: int | None = None  # frames seen of a recording still written
+        self._names: set[str] = set()
+        self._choosing = False  # the chooser is being set by update_list
         gui = server.gui
         self.chooser = gui.add_dropdown("Recording", ["(none)"], hint=f".nk files in {directory}")
         self.refresh_list = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
@@ -72,14 +95,19 @@ class PlayTab:
             "Speed", SPEEDS, initial_value="1x", hint="Playback speed relative to simulated time"
         )
         self.loop = gui.add_checkbox("Loop", False)
-        self.colour = gui.add_dropdown("Colour by", COLOUR_BY, initial_value="speed")
+        self.draw = gui.add_dropdown(
+            "Draw", ("particles", "surface"), hint="The particles, or the surface reconstructed"
+        )
         self.frame_text = gui.add_markdown("No recording open.")
+        self.export = ExportPanel(gui, lambda: self.recording.path if self.recording else None)
         self._labels: dict[str, Path] = {}
-        self.chooser.on_update(lambda _: self._chosen())
+        self.chooser.on_update(lambda _: self._choosing or self._chosen(claim=True))
         self.refresh_list.on_click(lambda _: self.update_list())
         self.controls.on_click(lambda event: self.press(event.target.value))
         self.slider.on_update(lambda _: self._slider_moved())
-        self.colour.on_update(lambda _: self.show())
+        self.speed.on_update(lambda _: self._restart_clock())
+        self.draw.on_update(lambda _: self.show())
+        self.view.colour.fit.on_click(lambda _: self.fit_colours())
         for label, key, action in (
             ("Play or pause", "space", "Play/Pause"),
             ("Back 5 frames", "J", "-5"),
@@ -89,12 +117,15 @@ class PlayTab:
             command = gui.add_command(label, hotkey=key)
             command.on_trigger(lambda _, action=action: self.press(action))
         threading.Thread(target=self._play_loop, daemon=True).start()
+        threading.Thread(target=self._watch_folder, daemon=True).start()
 
     # ------------------------------------------------------------------ choosing
 
-    def update_list(self, select: Path | None = None) -> None:
-        """Re-read the folder; select ``select``, else keep the choice, else the default."""
+    def update_list(self, select: Path | None = None, claim: bool = False) -> None:
+        """Re-read the folder; select ``select``, else keep the choice, else the default.
+        ``claim``: show it in the view now (else when the player is used)."""
         listings = list_recordings(self.directory)
+        self._names = {item.path.name for item in listings}
         self._labels = {item.label: item.path for item in listings}
         options = [item.label for item in listings] or ["(none)"]
         current = self.recording.path if self.recording is not None else None
@@ -106,30 +137,49 @@ class PlayTab:
             pick = listings[0].label  # no simulation.nk: the newest recording
         self.chooser.options = options
         if pick is not None:
+            self._choosing = True
             self.chooser.value = pick
-            self._chosen()
+            self._choosing = False
+            self._chosen(claim)
         elif not listings:
             self.frame_text.content = (
                 f"No recordings in {self.directory}: run a simulation in the Simulate tab."
             )
 
+    def _watch_folder(self) -> None:
+        """List recordings that appear in the folder (written by the GUI or by others)."""
+        while True:
+            time.sleep(LIST_INTERVAL)
+            names = {path.name for path in self.directory.glob("*.nk")}
+            if names != self._names:
+                self.update_list()
+
     def open(self, path: Path) -> None:
         """Open ``path`` in the player (from the Simulate tab's 'Open in player')."""
-        self.update_list(select=path)
+        self.update_list(select=path, claim=True)
         if self.recording is None or self.recording.path.resolve() != Path(path).resolve():
-            self._open(Path(path))
+            self._open(Path(path), claim=True)
+        self._claim()
 
-    def _chosen(self) -> None:
+    def _chosen(self, claim: bool) -> None:
         path = self._labels.get(self.chooser.value)
         if path is not None and (self.recording is None or self.recording.path != path):
-            self._open(path)
+            self._open(path, claim)
 
-    def _open(self, path: Path) -> None:
+    def _claim(self) -> None:
+        """Take the view for the player: the recording's scene and its frame."""
+        if self.view.owner != "play" and self.recording is not None:
+            self.view.claim("play")
+            self.view.show_scene(self.recording.scene)
+            self.show()
+
+    def _open(self, path: Path, claim: bool) -> None:
         with self._lock:
             self.playing = False
             if self.recording is not None:
+                self.reader.close()
                 self.recording.close()
-                self.recording = None
+                self.recording = self.reader = None
             try:
                 rec = Recording.open(path)
                 scene = rec.scene
@@ -138,11 +188,29 @@ class PlayTab:
                 self.frame_text.content = "No recording open."
                 return
             self.recording, self.index = rec, 0
+            self.reader = FrameReader(rec, self._surface_of(scene))
             self._rate = float(scene.simulation.output_rate)
             self._describe()
-            self.view.claim("play")
-            self.view.show_scene(scene)
-            self.show()
+            self.draw.options = ("particles", "surface") if scene.dimension == 3 else ("particles",)
+            self.export.set_dimension(scene.dimension)
+            self.view.colour.fit.disabled = False
+            self._update_slider()
+            self.frame_text.content = f"Frame 0 / {rec.frame_count - 1} · paused"
+            if claim:
+                self.view.claim("play")
+                self.view.show_scene(scene)
+                self.show()
+
+    @staticmethod
+    def _surface_of(scene):
+        radius = scene.spacing / 2
+
+        def surface(frame):
+            from ..export.surface import reconstruct
+
+            return reconstruct(frame.position, radius)
+
+        return surface
 
     def _describe(self) -> None:
         """The line about the open recording (its frame count grows while it is written)."""
@@ -156,6 +224,11 @@ class PlayTab:
         )
         self._frames_known = info.frames if info.status == "running" else None
 
+    def fit_colours(self) -> None:
+        """Set the colour range to the open recording's own 1st to 99th percentile."""
+        if self.reader is not None and self.view.colour.colour_by != "none":
+            self.view.colour.set_range(*percentile_range(self.reader, self.view.colour.colour_by))
+
     # ------------------------------------------------------------------ playing
 
     def press(self, action: str) -> None:
@@ -163,7 +236,7 @@ class PlayTab:
         with self._lock:
             if self.recording is None:
                 return
-            self.view.claim("play")
+            self._claim()
             last = self.recording.frame_count - 1
             if action == "Play/Pause":
                 if not self.playing and self.index >= last and not self.loop.value:
@@ -176,15 +249,21 @@ class PlayTab:
                 self.index = max(0, self.index - STEP)
             elif action == "+5":
                 self.index = min(last, self.index + STEP)
+            self._restart_clock()
             self.show()
+
+    def _restart_clock(self) -> None:
+        speed = float(self.speed.value.rstrip("x"))
+        self.clock.start(self.index, self._rate * speed)
 
     def _slider_moved(self) -> None:
         if self._setting_slider:
             return
         with self._lock:
             if self.recording is not None:
-                self.view.claim("play")
+                self._claim()
                 self.index = min(int(self.slider.value), self.recording.frame_count - 1)
+                self._restart_clock()
                 self.show()
 
     def _update_slider(self) -> None:
@@ -202,8 +281,16 @@ class PlayTab:
             rec = self.recording
             if rec is None or rec.frame_count == 0:
                 return
-            frame = rec.frame(self.index)
-            self.view.show("play", frame.position, frame.velocity, frame.density, self.colour.value)
+            frame = self.reader.frame(self.index)
+            if self.draw.value == "surface":
+                try:
+                    mesh = self.reader.surface(self.index)
+                except ImportError:
+                    self.frame_text.content = "The surface needs the export extra."
+                    return
+                self.view.show_surface("play", mesh.vertices, mesh.triangles)
+            else:
+                self.view.show("play", frame.position, frame.velocity, frame.density)
             self.view.show_bodies("play", frame.bodies)
             state = "playing" if self.playing else "paused"
             self.frame_text.content = (
@@ -214,12 +301,10 @@ class PlayTab:
     def _play_loop(self) -> None:
         while True:
             with self._lock:
-                rec = self.recording
-                rate = self._rate if rec is not None else 1.0
-            speed = float(self.speed.value.rstrip("x"))
-            frames_per_second = rate * speed
-            skip = max(1, round(frames_per_second / MAX_REDRAWS))
-            time.sleep(min(skip / frames_per_second, 0.2) if frames_per_second > 0 else 0.2)
+                rec, playing = self.recording, self.playing
+                wait = self.clock.wait(self.index + 1) if playing else 0.2
+            # at most MAX_REDRAWS a second, and never before the next frame is due
+            time.sleep(min(max(wait, 1.0 / MAX_REDRAWS), 0.2))
             if rec is None:
                 continue
             with self._lock:
@@ -229,15 +314,20 @@ class PlayTab:
                     self.show()  # paused: show the new frame count
                 if not self.playing:
                     continue
-                last = rec.frame_count - 1
-                if self.index + skip <= last:
-                    self.index += skip
+                last, due = rec.frame_count - 1, self.clock.due()
+                if due <= self.index:
+                    continue
+                if due <= last:
+                    self.index = due
                 elif self.loop.value:
                     self.index = 0
-                elif rec.status == "running":
-                    self.index = last  # live: wait for the writer
-                else:
+                    self._restart_clock()
+                elif rec.status != "running":
                     self.index, self.playing = last, False
+                elif self.index == last:
+                    continue  # live: wait for the writer
+                else:
+                    self.index = last
                 self.show()
 
     def _follow_writer(self, rec: Recording) -> bool:

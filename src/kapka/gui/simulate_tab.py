@@ -1,18 +1,23 @@
-"""The Simulate tab: pick a scene, set its parameters, run it in the background and watch it."""
+"""The Simulate tab: pick a scene, set its parameters, edit its boxes, see it, run it in the
+background and watch it."""
 
 from __future__ import annotations
 
-import math
+import json
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
+import numpy as np
 import viser
 
 from ..recording import Recording, RecordingError
 from ..scene import Scene, SceneError, builtin_scenes, load_scene, schema
+from ..simulation import initial_fluid
 from .jobs import SimulationJob
+from .scene_editor import SceneEditor
 from .view import FluidView
 
 # The original program's seven parameters, in its order, with the labels its form used.
@@ -26,6 +31,7 @@ FORM_FIELDS = {
     "fluid.spacing": "Spacing",
 }
 VIEW_INTERVAL = 0.3  # s between 3D view updates while a run goes on
+GEOMETRY = ("dimension", "container", "blocks", "obstacles", "bodies", "inlets", "outlets")
 
 
 def scene_choices(directory: Path) -> list[str]:
@@ -33,19 +39,19 @@ def scene_choices(directory: Path) -> list[str]:
     return builtin_scenes() + sorted(p.name for p in directory.glob("*.toml"))
 
 
+def kernels_compiled() -> bool:
+    """Whether Numba's cache holds kapka's kernels (else the first run compiles them)."""
+    from .. import sph
+
+    folder = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else Path(sph.__file__).parent
+    return any(folder.rglob("grid.build_neighbour_lists-*.nbi"))
+
+
 def _value(scene: Scene, key: str):
     if key == "fluid.spacing":
         return scene.spacing
     section, _, name = key.rpartition(".")
     return getattr(getattr(scene, section), name)
-
-
-def _step_and_precision(value: float) -> tuple[float, int]:
-    """An input step of about 1% of ``value`` and the decimals that show 4 significant digits."""
-    if value <= 0:
-        return 0.001, 3
-    magnitude = math.floor(math.log10(value))
-    return 10.0 ** (magnitude - 2), max(0, 3 - magnitude)
 
 
 def _hint(info) -> str:
@@ -58,8 +64,14 @@ def _hint(info) -> str:
     return f"{info.doc} ({info.key}, in {info.unit}).{allowed}"
 
 
+def _geometry(scene: Scene) -> str:
+    """What decides the particles a run starts from and the solids around them."""
+    data = scene.to_dict()
+    return json.dumps([scene.spacing] + [data.get(key) for key in GEOMETRY], default=str)
+
+
 class SimulateTab:
-    """The form, the Start/Stop buttons, the progress display and the worker job."""
+    """The form, the scene editor, the Start/Stop buttons, the progress and the worker job."""
 
     def __init__(
         self,
@@ -67,13 +79,15 @@ class SimulateTab:
         view: FluidView,
         directory: Path,
         open_in_player: Callable[[Path], None],
+        finished: Callable[[Path], None],
     ):
         self.server, self.view, self.directory = server, view, directory
-        self.open_in_player = open_in_player
+        self.open_in_player, self.finished = open_in_player, finished
         self.job: SimulationJob | None = None
-        self.scene: Scene | None = None
+        self.scene: Scene | None = None  # the chosen scene as loaded, before the form
         self._spacing_edited = False
         self._filling = False
+        self._shown = ""  # the geometry the view shows
         gui = server.gui
         self.scene_choice = gui.add_dropdown(
             "Scene",
@@ -81,35 +95,6 @@ class SimulateTab:
             initial_value="cube",
             hint=f"A built-in scene or a .toml file in {directory}",
         )
-        fields = {f.key: f for f in schema()}
-        self.inputs = {}
-        for key, label in FORM_FIELDS.items():
-            info = fields[key]
-            handle = gui.add_number(
-                f"{label} [{info.unit}]",
-                initial_value=0.0,
-                min=info.low if info.low is not None else None,
-                max=info.high,
-                hint=_hint(info),
-            )
-            handle.on_update(self._edited(key))
-            self.inputs[key] = handle
-        solver = fields["simulation.solver"]
-        self.solver = gui.add_dropdown(
-            "Solver", solver.choices, initial_value=solver.default, hint=solver.doc
-        )
-        self.solver.on_update(lambda _: self._validate())
-        self.gravity = gui.add_checkbox("Gravity", True, hint="Gravity along -y on or off")
-        self.gravity.on_update(lambda _: self._validate())
-        self.output = gui.add_text(
-            "Output file", "simulation.nk", hint=f"Recording to write, in {directory}"
-        )
-        self.output.on_update(lambda _: self._validate())
-        self.replace = gui.add_checkbox(
-            "Replace existing file", False, hint="Overwrite the output file if it exists"
-        )
-        self.replace.on_update(lambda _: self._validate())
-        self.error = gui.add_markdown("")
         self.start = gui.add_button("Start", color="green", icon=viser.Icon.PLAYER_PLAY)
         self.stop = gui.add_button("Stop", color="red", icon=viser.Icon.PLAYER_STOP, visible=False)
         self.progress = gui.add_progress_bar(0.0)
@@ -118,11 +103,45 @@ class SimulateTab:
         self.to_player = gui.add_button(
             "Open in player", visible=False, icon=viser.Icon.PLAYER_TRACK_NEXT
         )
+        self.error = gui.add_markdown("")
+        fields = {f.key: f for f in schema()}
+        self.infos = {key: fields[key] for key in FORM_FIELDS}
+        self.inputs = {}
+        with gui.add_folder("Parameters"):
+            for key, label in FORM_FIELDS.items():
+                info = fields[key]
+                handle = gui.add_text(f"{label} [{info.unit}]", "", hint=_hint(info))
+                handle.on_update(self._edited(key))
+                self.inputs[key] = handle
+            solver = fields["simulation.solver"]
+            self.solver = gui.add_dropdown(
+                "Solver", solver.choices, initial_value=solver.default, hint=solver.doc
+            )
+            self.solver.on_update(lambda _: self._validate())
+            self.gravity = gui.add_checkbox("Gravity", True, hint="Gravity along -y on or off")
+            self.gravity.on_update(lambda _: self._validate())
+        with gui.add_folder("Edit scene", expand_by_default=False):
+            self.editor = SceneEditor(server, self._validate)
+            self.save_name = gui.add_text(
+                "Save as", "my_scene.toml", hint=f"A scene file to write in {directory}"
+            )
+            self.save = gui.add_button("Save scene", icon=viser.Icon.DEVICE_FLOPPY)
+            self.saved = gui.add_markdown("")
+        with gui.add_folder("Output"):
+            self.output = gui.add_text(
+                "Output file", "simulation.nk", hint=f"Recording to write, in {directory}"
+            )
+            self.output.on_update(lambda _: self._validate())
+            self.replace = gui.add_checkbox(
+                "Replace existing file", False, hint="Overwrite the output file if it exists"
+            )
+            self.replace.on_update(lambda _: self._validate())
         self.scene_choice.on_update(lambda _: self.load(self.scene_choice.value))
         self.start.on_click(lambda _: self.begin())
         self.stop.on_click(lambda _: self.job and self.job.stop())
         self.restart.on_click(lambda _: self.begin(restart=True))
         self.to_player.on_click(lambda _: self.open_in_player(self.job.output))
+        self.save.on_click(lambda _: self.save_scene())
         self.load("cube")
         threading.Thread(target=self._monitor, daemon=True).start()
 
@@ -132,7 +151,7 @@ class SimulateTab:
         return name if name in builtin_scenes() else str(self.directory / name)
 
     def load(self, name: str) -> None:
-        """Fill the form from a scene."""
+        """Fill the form and the editor from a scene and show it."""
         try:
             scene = load_scene(self._source(name))
         except SceneError as exc:
@@ -142,14 +161,13 @@ class SimulateTab:
         self._filling = True
         try:
             for key, handle in self.inputs.items():
-                value = float(_value(scene, key))
-                handle.step, handle.precision = _step_and_precision(value)
-                handle.value = value
+                handle.value = f"{float(_value(scene, key)):g}"
             self.gravity.value = scene.gravity_size > 0
             self.solver.value = scene.simulation.solver
         finally:
             self._filling = False
         self._spacing_edited = False
+        self.editor.load(scene)
         self._validate()
 
     def _edited(self, key: str):
@@ -159,38 +177,56 @@ class SimulateTab:
             if key == "fluid.spacing":
                 self._spacing_edited = True
             elif key == "fluid.particle_radius" and not self._spacing_edited:
+                try:
+                    spacing = f"{2.0 * float(self.inputs[key].value):g}"
+                except ValueError:
+                    spacing = self.inputs["fluid.spacing"].value
                 self._filling = True
-                self.inputs["fluid.spacing"].value = 2.0 * self.inputs[key].value
+                self.inputs["fluid.spacing"].value = spacing
                 self._filling = False
             self._validate()
 
         return on_update
 
     def overrides(self) -> list[str]:
-        """The form as ``--set`` arguments for the scene."""
+        """The form and the editor as ``--set`` arguments for the scene; a field that is not
+        a number raises SceneError naming it."""
         items = []
         for key, handle in self.inputs.items():
             if key == "fluid.spacing" and not self._spacing_edited:
                 continue
-            items.append(f"{key}={float(handle.value)!r}")
+            text = handle.value.strip()
+            try:
+                value = float(text)
+            except ValueError:
+                label = f"{FORM_FIELDS[key]} [{self.infos[key].unit}]"
+                given = f"'{text}' is not a number" if text else "it is empty"
+                raise SceneError(f"{label}: {given}; enter a number") from None
+            items.append(f"{key}={value!r}")
         if self.scene is not None and self.solver.value != self.scene.simulation.solver:
             items.append(f"simulation.solver={self.solver.value}")
         if not self.gravity.value:
             items.append("gravity=0.0")
         elif self.scene is not None and self.scene.gravity_size == 0:
             items.append("gravity=9.81")
-        return items
+        return items + self.editor.overrides()
+
+    def described(self) -> Scene:
+        """The scene the form and the editor describe (SceneError if they do not)."""
+        return load_scene(self._source(self.scene_choice.value), self.overrides())
 
     def _validate(self) -> Scene | None:
-        """The scene the form describes, or None with the schema's message shown."""
+        """The scene the form describes, shown in the view, or None with the schema's message
+        shown; Start is enabled only for a scene that can start."""
         message = ""
         scene = None
         try:
-            scene = load_scene(self._source(self.scene_choice.value), self.overrides())
+            scene = self.described()
         except SceneError as exc:
             message = str(exc)
+        busy = self.job is not None and self.job.running
         output = self.output.value.strip()
-        if scene is not None and not message:
+        if scene is not None and not message and not busy:
             if not output or "/" in output:
                 message = "Output file: give a file name such as simulation.nk"
             elif (self.directory / output).exists() and not self.replace.value:
@@ -199,9 +235,37 @@ class SimulateTab:
                     "choose another name"
                 )
         self.error.content = f"**Cannot start:** {message}" if message else ""
-        busy = self.job is not None and self.job.running
         self.start.disabled = bool(message) or busy
+        if scene is not None and not busy:
+            self.preview(scene)
         return None if message else scene
+
+    def preview(self, scene: Scene, again: bool = False) -> None:
+        """Show the scene with the particles a run of it starts from."""
+        geometry = _geometry(scene)
+        if geometry == self._shown and not again:
+            return
+        self._shown = geometry
+        self.view.claim("simulate")
+        self.view.show_scene(scene)
+        x, v = initial_fluid(scene)
+        rho = np.full(len(x), scene.fluid.rest_density, np.float32)
+        self.view.show("simulate", x[:, : scene.dimension], v, rho)
+
+    def save_scene(self) -> None:
+        """Write the described scene as a TOML file in the folder and offer it as a scene."""
+        name = self.save_name.value.strip()
+        if not name.endswith(".toml") or "/" in name or name == ".toml":
+            self.saved.content = "**Cannot save:** give a file name such as my_scene.toml"
+            return
+        try:
+            text = self.described().to_toml()
+        except SceneError as exc:
+            self.saved.content = f"**Cannot save:** {exc}"
+            return
+        (self.directory / name).write_text(text)
+        self.scene_choice.options = scene_choices(self.directory)
+        self.saved.content = f"Saved {name}; it is in the Scene list."
 
     # ------------------------------------------------------------------ running
 
@@ -209,14 +273,19 @@ class SimulateTab:
         """Start the scene the form describes (Restart: again, replacing its recording)."""
         if self.job is not None and self.job.running:
             return
-        scene = (
-            self._validate()
-            if not restart
-            else load_scene(self._source(self.scene_choice.value), self.overrides())
-        )
+        if restart:
+            try:
+                scene = self.described()
+            except SceneError as exc:
+                self.error.content = f"**Cannot start:** {exc}"
+                return
+        else:
+            scene = self._validate()
         if scene is None:
             return
+        self.error.content = ""
         output = self.directory / self.output.value.strip()
+        self.preview(scene, again=True)  # the new run starts from these particles
         self.job = SimulationJob(
             self._source(self.scene_choice.value),
             output,
@@ -225,14 +294,17 @@ class SimulateTab:
             cwd=self.directory,
         )
         self._last_view = 0.0
-        self.view.claim("simulate")
-        self.view.show_scene(scene)
         self.start.visible = False
+        self.start.disabled = True
         self.stop.visible = True
         self.restart.visible = self.to_player.visible = False
         self.progress.value = 0.0
         self.progress.animated = True
-        self.status.content = "Starting (the first run compiles the kernels)..."
+        self.status.content = (
+            "Starting..."
+            if kernels_compiled()
+            else "Starting: this first run compiles the kernels (about 20 s)..."
+        )
 
     def _monitor(self) -> None:
         recording: Recording | None = None
@@ -259,7 +331,7 @@ class SimulateTab:
     def _follow(self, job: SimulationJob, recording: Recording | None) -> Recording | None:
         """Show the newest frame of the job's recording (opened once it exists)."""
         now = time.monotonic()
-        if now - self._last_view < VIEW_INTERVAL:
+        if now - self._last_view < VIEW_INTERVAL or self.view.owner != "simulate":
             return recording
         try:
             if recording is None:
@@ -279,8 +351,7 @@ class SimulateTab:
     def _show_progress(self, state) -> None:
         if state.status == "starting":
             return
-        fraction = state.time / state.duration if state.duration else 0.0
-        self.progress.value = max(0.0, min(100.0, 100.0 * fraction))
+        self.progress.value = max(0.0, min(100.0, 100.0 * state.fraction))
         self.progress.animated = False
         eta = "-" if state.eta_s is None else f"{state.eta_s:.0f} s"
         self.status.content = (
@@ -305,3 +376,5 @@ class SimulateTab:
         else:
             self.status.content = f"**Failed:** {state.message or 'the worker exited'}"
         self._validate()
+        if self.job.output.exists():
+            self.finished(self.job.output)

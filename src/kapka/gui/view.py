@@ -1,17 +1,19 @@
-"""The 3D view both tabs share: the fluid as a point cloud, the container, a colour legend."""
+"""The 3D view both tabs share: the fluid as points (or its surface), the scene's solids and
+openings, and the colour scale with its legend."""
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 import numpy as np
 import viser
 
 from ..bodies import body_shape
-from ..colours import UNITS, VIRIDIS, WATER, colour_map
+from ..colours import COLOUR_BY, UNITS, VIRIDIS, WATER, colour_map, default_range
 from ..geometry import box_corners, to_3d
 from ..inlets import outline
-from ..meshes import solids
+from ..meshes import placed, solids
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
@@ -31,6 +33,82 @@ def box_edges(lower, upper) -> np.ndarray:
     return np.array([[corners[a], corners[b]] for a, b in pairs], np.float32)
 
 
+class ColourScale:
+    """What the particles' colours mean: the quantity and its fixed range, the same for every
+    frame of a run or recording (colours.default_range unless typed in), and the legend."""
+
+    def __init__(self, gui: viser.GuiApi, redraw: Callable[[], None]):
+        self.redraw = redraw
+        self.scene: Scene | None = None
+        self.legend = gui.add_html("")
+        with gui.add_folder("Colour scale", expand_by_default=False):
+            self.quantity = gui.add_dropdown("Colour by", COLOUR_BY, initial_value="speed")
+            self.low = gui.add_number("From", 0.0, hint="The value drawn darkest")
+            self.high = gui.add_number("To", 1.0, hint="The value drawn brightest")
+            self.reset = gui.add_button("Scene's default range", icon="refresh")
+            self.fit = gui.add_button(
+                "Fit to the recording", hint="1st to 99th percentile over its frames"
+            )
+        self.fit.disabled = True
+        self.legend.content = self._legend_html()
+        self.quantity.on_update(lambda _: self.use_default())
+        self.reset.on_click(lambda _: self.use_default())
+        for field in (self.low, self.high):
+            field.on_update(lambda _: self._typed())
+        self._setting = False
+
+    @property
+    def colour_by(self) -> str:
+        return self.quantity.value
+
+    def range(self) -> tuple[float, float]:
+        return float(self.low.value), max(float(self.high.value), float(self.low.value) + 1e-9)
+
+    def use_default(self) -> None:
+        """The scene's default range for the chosen quantity (a new scene, run or recording)."""
+        if self.scene is not None and self.colour_by in UNITS:
+            self.set_range(*default_range(self.scene, self.colour_by))
+        else:
+            self.legend.content = self._legend_html()
+            self.redraw()
+
+    def set_range(self, low: float, high: float) -> None:
+        self._setting = True
+        try:
+            step = 10.0 ** np.floor(np.log10(max(abs(high - low), 1e-9)) - 2)
+            self.low.step = self.high.step = float(step)
+            self.low.value, self.high.value = float(low), float(high)
+        finally:
+            self._setting = False
+        self.legend.content = self._legend_html()
+        self.redraw()
+
+    def _typed(self) -> None:
+        if not self._setting:
+            self.legend.content = self._legend_html()
+            self.redraw()
+
+    def colours(self, velocity: np.ndarray, density: np.ndarray) -> np.ndarray:
+        """uint8 RGB per particle on viridis over the range, or the water colour."""
+        if self.colour_by not in UNITS:
+            return np.full((len(velocity), 3), WATER, np.uint8)
+        values = np.linalg.norm(velocity, axis=1) if self.colour_by == "speed" else density
+        return colour_map(values, *self.range())
+
+    def _legend_html(self) -> str:
+        if self.colour_by not in UNITS:
+            return "<div style='font-size:0.8em;color:#666'>colour: none</div>"
+        low, high = self.range()
+        stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f})" for r, g, b in VIRIDIS)
+        return (
+            "<div style='font-size:0.8em'>"
+            f"<div>colour: {self.colour_by} [{UNITS[self.colour_by]}]</div>"
+            f"<div style='height:10px;background:linear-gradient(to right,{stops})'></div>"
+            "<div style='display:flex;justify-content:space-between'>"
+            f"<span>{low:.4g}</span><span>{high:.4g}</span></div></div>"
+        )
+
+
 class FluidView:
     """Owns the point cloud; whichever tab last claimed it draws into it."""
 
@@ -39,60 +117,67 @@ class FluidView:
         self.owner = ""
         self._lock = threading.Lock()
         self._cloud = None
+        self._surface = None
         self._point_size = 0.02
+        self._bounds: tuple | None = None  # the container the camera was last aimed at
         self._bodies: list = []  # the bodies' meshes, placed every frame
-        self.reset_colours()
-        self.legend = server.gui.add_html(self._legend_html("none", 0, 0))
+        self._last: tuple | None = None  # the last particles drawn, for a redraw
+        self.colour = ColourScale(server.gui, self.redraw)
 
     def claim(self, owner: str) -> None:
         self.owner = owner
 
-    def reset_colours(self) -> None:
-        """Forget the colour ranges seen so far (a new run or recording)."""
-        self._ranges: dict[str, tuple[float, float]] = {}
-
     def show_scene(self, scene: Scene) -> None:
-        """Draw the container and obstacles of ``scene``, size the points to its particles and
-        start new colour ranges."""
-        self.reset_colours()
-        self.server.scene.remove_by_name("/meshes")
-        self.server.scene.remove_by_name("/bodies")
+        """Draw the container, obstacles, meshes, bodies and openings of ``scene``, size the
+        points to its particles and take its default colour range; the camera is aimed anew
+        only when the container changed, so starting a run does not move the view."""
+        scene_api = self.server.scene
+        scene_api.remove_by_name("/meshes")
+        scene_api.remove_by_name("/bodies")
         edges = [box_edges(scene.container.min, scene.container.max)]
         edges += [box_edges(o.min, o.max) for o in scene.boxes]
-        self.server.scene.add_line_segments(
+        scene_api.add_line_segments(
             "/walls", np.concatenate(edges), colors=(90, 90, 90), line_width=1.5
         )
         for k, mesh in enumerate(solids(scene)):  # mesh obstacles and the container's mesh
-            self.server.scene.add_mesh_simple(
+            scene_api.add_mesh_simple(
                 f"/meshes/{k}", mesh.vertices, mesh.faces, color=(150, 150, 150), opacity=0.6
             )
         self._bodies = []
         for k, item in enumerate(scene.bodies):  # placed per frame by show_bodies
             shape = body_shape(item, scene.dimension, scene.spacing)
-            self._bodies.append(
-                self.server.scene.add_mesh_simple(
-                    f"/bodies/{k}", shape.vertices, shape.faces, color=(200, 120, 40)
-                )
+            handle = scene_api.add_mesh_simple(
+                f"/bodies/{k}", shape.vertices, shape.faces, color=(200, 120, 40)
             )
+            handle.position = tuple(
+                placed(item, True).center_mass if item.mesh else to_3d(item.centre)
+            )
+            self._bodies.append(handle)
         openings = [box_edges(o.min, o.max) for o in scene.outlets]
         openings += [outline(scene, i) for i in range(len(scene.inlets))]
         if openings:  # the inlets' rims and the outlets' boxes, in the fluid's blue
-            self.server.scene.add_line_segments(
+            scene_api.add_line_segments(
                 "/openings", np.concatenate(openings), colors=(40, 110, 200), line_width=2.0
             )
         else:
-            self.server.scene.remove_by_name("/openings")
+            scene_api.remove_by_name("/openings")
         self._point_size = 2.0 * scene.fluid.particle_radius
-        centre = (to_3d(scene.container.min) + to_3d(scene.container.max)) / 2
-        size = float(np.max(np.asarray(scene.container.max) - np.asarray(scene.container.min)))
-        self.target = centre
-        self.camera_offset = (
-            np.array([0.9, 0.7, 1.6]) * size
-            if scene.dimension == 3
-            else np.array([0.0, 0.0, 1.8]) * size
-        )
-        for client in self.server.get_clients().values():
-            self.aim(client)
+        self.colour.scene = scene
+        self.colour.use_default()
+        bounds = (scene.dimension, tuple(scene.container.min), tuple(scene.container.max))
+        if bounds != self._bounds:
+            self._bounds = bounds
+            centre = (to_3d(scene.container.min) + to_3d(scene.container.max)) / 2
+            lower, upper = np.asarray(scene.container.min), np.asarray(scene.container.max)
+            size = float(np.max(upper - lower))
+            self.target = centre
+            self.camera_offset = (
+                np.array([0.9, 0.7, 1.6]) * size
+                if scene.dimension == 3
+                else np.array([0.0, 0.0, 1.8]) * size
+            )
+            for client in self.server.get_clients().values():
+                self.aim(client)
 
     def show_bodies(self, owner: str, poses) -> None:
         """Place the scene's bodies at ``poses`` (k, 7: centre, orientation quaternion)."""
@@ -112,32 +197,19 @@ class FluidView:
         client.camera.look_at = self.target
 
     def show(
-        self,
-        owner: str,
-        position: np.ndarray,
-        velocity: np.ndarray,
-        density: np.ndarray,
-        colour_by: str = "speed",
+        self, owner: str, position: np.ndarray, velocity: np.ndarray, density: np.ndarray
     ) -> None:
-        """Draw one frame's particles, coloured by speed, density or nothing."""
+        """Draw one frame's particles in the colour scale's colours."""
         if owner != self.owner:
             return
         pick = subsample(len(position))
         points = to_3d(position[pick]).astype(np.float32, copy=False)
-        values, low, high = None, 0.0, 0.0
-        if colour_by in UNITS:
-            values = (
-                np.linalg.norm(velocity[pick], axis=1)
-                if colour_by == "speed"
-                else density[pick].astype(float)
-            )
-            low, high = self._grow_range(colour_by, values)
-        colours = (
-            np.full((len(points), 3), WATER, np.uint8)
-            if values is None
-            else colour_map(values, low, high)
-        )
+        colours = self.colour.colours(velocity[pick], density[pick])
         with self._lock:
+            self._last = (owner, position, velocity, density)
+            if self._surface is not None:
+                self._surface.remove()
+                self._surface = None
             if self._cloud is None or len(self._cloud.points) != len(points):
                 self._cloud = self.server.scene.add_point_cloud(
                     "/fluid",
@@ -151,29 +223,20 @@ class FluidView:
                 self._cloud.points = points
                 self._cloud.colors = colours
             self._cloud.point_size = self._point_size
-        self.legend.content = self._legend_html(colour_by, low, high)
 
-    def _grow_range(self, colour_by: str, values: np.ndarray) -> tuple[float, float]:
-        """The colour range over all frames shown since the last reset (steady colours)."""
-        if not len(values):
-            return 0.0, 1.0
-        low = 0.0 if colour_by == "speed" else float(values.min())
-        high = float(values.max())
-        if colour_by in self._ranges:
-            old_low, old_high = self._ranges[colour_by]
-            low, high = min(low, old_low), max(high, old_high)
-        self._ranges[colour_by] = (low, high)
-        return low, max(high, low + 1e-6)
+    def show_surface(self, owner: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
+        """Draw the fluid as a surface mesh instead of points."""
+        if owner != self.owner:
+            return
+        with self._lock:
+            if self._cloud is not None:
+                self._cloud.remove()
+                self._cloud = None
+            self._surface = self.server.scene.add_mesh_simple(
+                "/surface", vertices, triangles, color=WATER, opacity=0.85
+            )
 
-    @staticmethod
-    def _legend_html(colour_by: str, low: float, high: float) -> str:
-        if colour_by == "none" or colour_by not in UNITS:
-            return "<div style='font-size:0.8em;color:#666'>colour: none</div>"
-        stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f})" for r, g, b in VIRIDIS)
-        return (
-            "<div style='font-size:0.8em'>"
-            f"<div>colour: {colour_by} [{UNITS[colour_by]}]</div>"
-            f"<div style='height:10px;background:linear-gradient(to right,{stops})'></div>"
-            "<div style='display:flex;justify-content:space-between'>"
-            f"<span>{low:.3g}</span><span>{high:.3g}</span></div></div>"
-        )
+    def redraw(self) -> None:
+        """Draw the last particles again (the colour scale changed)."""
+        if self._last is not None and self._cloud is not None:
+            self.show(*self._last)

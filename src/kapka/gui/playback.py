@@ -1,0 +1,94 @@
+"""Frames read ahead of the player in a thread, so that playing does not wait for the file,
+and the clock that says which frame is due."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from ..recording import Recording
+from ..simulation import Frame
+
+AHEAD = 24  # frames kept ready after the one shown
+BEHIND = 4  # frames kept before it (stepping back)
+
+
+class FrameReader:
+    """Reads the frames after the one last asked for while the player shows them."""
+
+    def __init__(self, recording: Recording, surfaces=None):
+        self.recording = recording
+        self.surfaces = surfaces  # a function frame -> surface mesh, or None: points only
+        self._ready: dict[tuple[int, bool], object] = {}
+        self._wanted = 0
+        self._surface = False
+        self._closed = False
+        self._wake = threading.Condition()
+        self._thread = threading.Thread(target=self._read_ahead, daemon=True)
+        self._thread.start()
+
+    def frame(self, index: int) -> Frame:
+        """Frame ``index`` (read now unless it is ready), and read on from it."""
+        return self._get(index, False)
+
+    def surface(self, index: int):
+        """The surface mesh of frame ``index``, reconstructed ahead like the frames."""
+        return self._get(index, True)
+
+    def _get(self, index: int, surface: bool):
+        with self._wake:
+            self._wanted, self._surface = index, surface
+            item = self._ready.get((index, surface))
+            self._wake.notify()
+        return item if item is not None else self._load(index, surface)
+
+    def _load(self, index: int, surface: bool):
+        frame = self.recording.frame(index)  # h5py serialises the threads' reads
+        item = self.surfaces(frame) if surface else frame
+        with self._wake:
+            self._ready[(index, surface)] = item
+        return item
+
+    def _next_missing(self) -> tuple[int, bool] | None:
+        last = self.recording.frame_count - 1
+        for index in range(self._wanted, min(self._wanted + AHEAD, last) + 1):
+            if (index, self._surface) not in self._ready:
+                return index, self._surface
+        return None
+
+    def _read_ahead(self) -> None:
+        while True:
+            with self._wake:
+                while not self._closed and (missing := self._next_missing()) is None:
+                    self._wake.wait(timeout=0.5)
+                if self._closed:
+                    return
+                low, high = self._wanted - BEHIND, self._wanted + AHEAD
+                for key in [k for k in self._ready if not low <= k[0] <= high]:
+                    del self._ready[key]
+            self._load(*missing)
+
+    def close(self) -> None:
+        """Stop reading ahead (before the recording is closed)."""
+        with self._wake:
+            self._closed = True
+            self._wake.notify()
+        self._thread.join()
+
+
+class PlayClock:
+    """Which frame is due: frames advance at ``rate`` per second of wall time from where
+    playing started; a player that falls behind skips to the frame due, never runs ahead."""
+
+    def __init__(self):
+        self.start(0, 1.0)
+
+    def start(self, index: int, rate: float) -> None:
+        self.index, self.rate, self.since = index, rate, time.monotonic()
+
+    def due(self) -> int:
+        return self.index + int((time.monotonic() - self.since) * self.rate)
+
+    def wait(self, index: int) -> float:
+        """Seconds until frame ``index`` is due."""
+        return self.since + (index - self.index) / self.rate - time.monotonic()

@@ -1,114 +1,18 @@
 """The browser GUI in a real browser: Playwright driving Debian's Chromium (headless)."""
 
-import os
 import re
-import socket
 import subprocess
 import sys
-import threading
 import time
-from pathlib import Path
 
-import numpy as np
 import pytest
+from browser import frame_number, needs_chromium, open_gui, page, serve, view_is_not_blank
 
 import kapka
 
-CHROMIUM = Path("/usr/bin/chromium")
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--enable-unsafe-swiftshader",
-]
-DOCS_IMAGES = Path(__file__).parent.parent / "docs" / "images"
-
-pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's chromium")
-playwright_api = pytest.importorskip("playwright.sync_api")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def serve(tmp_path):
-    """Start ``kapka <command> ...`` on a free port; yields a function returning the URL."""
-    processes = []
-
-    def start(*args):
-        port = free_port()
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "kapka", *args, "--port", str(port)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            cwd=tmp_path,
-        )
-        processes.append(proc)
-        for line in proc.stdout:
-            if line.startswith("kapka GUI: open "):
-                # keep reading what it prints, so that a full pipe never blocks the server
-                threading.Thread(target=proc.stdout.read, daemon=True).start()
-                return line.split()[3]
-        raise AssertionError("the GUI did not start")
-
-    yield start
-    for proc in processes:
-        proc.terminate()
-        proc.wait(timeout=20)
-
-
-@pytest.fixture
-def page():
-    with playwright_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=FLAGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
-        errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        yield page
-        browser.close()
-        assert not errors, errors
-
-
-def open_gui(page, url):
-    page.goto(url)
-    page.get_by_text("Connected").or_(page.get_by_text("kapka")).first.wait_for()
-    page.wait_for_timeout(1500)
-
-
-def view_is_not_blank(page, name: str) -> None:
-    """Screenshot; the 3D view (left of the panel) must show coloured particles."""
-    page.mouse.move(600, 700)  # no tooltip in the picture
-    close = page.locator(".mantine-Notification-closeButton")
-    if close.count():
-        close.first.click()
-    page.wait_for_timeout(500)
-    path = (
-        Path(os.environ.get("KAPKA_SCREENSHOTS", ""))
-        if os.environ.get("KAPKA_SCREENSHOTS")
-        else None
-    )
-    png = page.screenshot(path=str(path / f"{name}.png") if path else None)
-    from io import BytesIO
-
-    from PIL import Image
-
-    image = np.asarray(Image.open(BytesIO(png)).convert("RGB")).astype(int)
-    view = image[150:, 320:930]  # below the notification, left of the GUI panel
-    coloured = (view.max(axis=2) - view.min(axis=2)) > 60
-    assert coloured.mean() > 0.005, f"3D view looks blank ({coloured.mean():.4f} coloured)"
-
-
-def frame_number(page) -> int:
-    text = page.get_by_text(re.compile(r"^Frame \d+ / \d+")).first.inner_text()
-    return int(re.match(r"Frame (\d+)", text).group(1))
+pytestmark = needs_chromium
+pytest.importorskip("playwright.sync_api")
+__all__ = ["page", "serve"]  # fixtures
 
 
 def test_simulate_tab_runs_the_cube_with_the_parameter_set(serve, page, tmp_path):

@@ -44,6 +44,7 @@ class App:
                         self.directory,
                         open_in_player=self._open_in_player,
                         finished=lambda path: self.play.update_list(),
+                        release=lambda path: self.play.let_go(path),
                     )
         self.server.on_client_connect(self.view.aim)
         self.play.update_list(select=play_file, claim=play_first)

@@ -57,7 +57,7 @@ class ExportPanel:
             self.frames = gui.add_text(
                 "Frames", "", hint="START:STOP:STEP (Python slice rules) or N; empty: all"
             )
-            self.start = gui.add_button("Export", icon=viser.Icon.FILE_EXPORT)
+            self.start = gui.add_button("Start export", icon=viser.Icon.FILE_EXPORT)
             self.progress = gui.add_progress_bar(0.0, visible=False)
             self.status = gui.add_markdown("")
             self.download = gui.add_button("Download", icon=viser.Icon.DOWNLOAD, visible=False)

@@ -12,7 +12,7 @@ import viser
 
 from ..recording import Recording, RecordingError
 from .export_panel import ExportPanel
-from .playback import FrameReader, PlayClock
+from .playback import FILES, SHARED, FrameReader, PlayClock
 from .view import FluidView
 
 DEFAULT_FILE = "simulation.nk"
@@ -37,8 +37,11 @@ def list_recordings(directory: Path) -> list[Listing]:
     found = []
     for path in directory.glob("*.nk"):
         try:
-            with Recording.open(path) as rec:
+            rec = SHARED.open(path)
+            try:
                 info = rec.info()
+            finally:
+                SHARED.close(rec)
             note = "" if info.completed else f", {info.status}"
             label = (
                 f"{path.name} · {info.particles:,} particles · {info.frames} frames · "
@@ -75,12 +78,11 @@ class PlayTab:
         self.index = 0
         self.playing = False
         self.clock = PlayClock()
-        self._lock = threading.RLock()
+        self._lock = FILES  # every read of the recording holds it
         self._setting_slider = False
         self._rate = 1.0
         self._frames_known: int | None = None  # frames seen of a recording still written
         self._names: set[str] = set()
-        self._choosing = False  # the chooser is being set by update_list
         gui = server.gui
         self.chooser = gui.add_dropdown("Recording", ["(none)"], hint=f".nk files in {directory}")
         self.refresh_list = gui.add_button("Refresh list", icon=viser.Icon.REFRESH)
@@ -101,7 +103,8 @@ class PlayTab:
         self.frame_text = gui.add_markdown("No recording open.")
         self.export = ExportPanel(gui, lambda: self.recording.path if self.recording else None)
         self._labels: dict[str, Path] = {}
-        self.chooser.on_update(lambda _: self._choosing or self._chosen(claim=True))
+        # a choice in the page opens the recording; update_list opens what it selects itself
+        self.chooser.on_update(lambda event: event.client is None or self._chosen(claim=True))
         self.refresh_list.on_click(lambda _: self.update_list())
         self.controls.on_click(lambda event: self.press(event.target.value))
         self.slider.on_update(lambda _: self._slider_moved())
@@ -137,9 +140,7 @@ class PlayTab:
             pick = listings[0].label  # no simulation.nk: the newest recording
         self.chooser.options = options
         if pick is not None:
-            self._choosing = True
             self.chooser.value = pick
-            self._choosing = False
             self._chosen(claim)
         elif not listings:
             self.frame_text.content = (
@@ -161,6 +162,18 @@ class PlayTab:
             self._open(Path(path), claim=True)
         self._claim()
 
+    def let_go(self, path: Path) -> None:
+        """Close ``path`` if it is open: a run is about to write it anew."""
+        with self._lock:
+            if self.recording is None or self.recording.path.resolve() != path.resolve():
+                return
+            self.playing = False
+            self.reader.close()
+            SHARED.close(self.recording)
+            self.recording = self.reader = None
+            self.info.content = f"{path.name} is being written by a new run."
+            self.frame_text.content = "No recording open."
+
     def _chosen(self, claim: bool) -> None:
         path = self._labels.get(self.chooser.value)
         if path is not None and (self.recording is None or self.recording.path != path):
@@ -178,12 +191,15 @@ class PlayTab:
             self.playing = False
             if self.recording is not None:
                 self.reader.close()
-                self.recording.close()
+                SHARED.close(self.recording)
                 self.recording = self.reader = None
+            rec = None
             try:
-                rec = Recording.open(path)
+                rec = SHARED.open(path)
                 scene = rec.scene
             except RecordingError as exc:
+                if rec is not None:
+                    SHARED.close(rec)
                 self.info.content = f"**Cannot open:** {exc}"
                 self.frame_text.content = "No recording open."
                 return
@@ -257,8 +273,8 @@ class PlayTab:
         self.clock.start(self.index, self._rate * speed)
 
     def _slider_moved(self) -> None:
-        if self._setting_slider:
-            return
+        if self._setting_slider or int(self.slider.value) == self.index:
+            return  # set by the player, or the page echoing the value back
         with self._lock:
             if self.recording is not None:
                 self._claim()
@@ -299,12 +315,20 @@ class PlayTab:
             self._update_slider()
 
     def _play_loop(self) -> None:
+        last_draw = 0.0
         while True:
             with self._lock:
                 rec, playing = self.recording, self.playing
-                wait = self.clock.wait(self.index + 1) if playing else 0.2
-            # at most MAX_REDRAWS a second, and never before the next frame is due
-            time.sleep(min(max(wait, 1.0 / MAX_REDRAWS), 0.2))
+                # the next frame when it is due, but at most MAX_REDRAWS draws a second
+                wait = (
+                    max(
+                        self.clock.wait(self.index + 1),
+                        last_draw + 1 / MAX_REDRAWS - time.monotonic(),
+                    )
+                    if playing
+                    else 0.2
+                )
+            time.sleep(min(max(wait, 0.0), 0.2))
             if rec is None:
                 continue
             with self._lock:
@@ -328,6 +352,7 @@ class PlayTab:
                     continue  # live: wait for the writer
                 else:
                     self.index = last
+                last_draw = time.monotonic()
                 self.show()
 
     def _follow_writer(self, rec: Recording) -> bool:

@@ -1,16 +1,53 @@
 """Frames read ahead of the player in a thread, so that playing does not wait for the file,
-and the clock that says which frame is due."""
+the clock that says which frame is due, and the lock over the GUI's file reads."""
 
 from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 from ..recording import Recording
 from ..simulation import Frame
 
+# every read of a recording in the GUI holds this lock (the tabs' threads share the files)
+FILES = threading.RLock()
 AHEAD = 24  # frames kept ready after the one shown
 BEHIND = 4  # frames kept before it (stepping back)
+
+
+class SharedFiles:
+    """One open Recording per file for the whole GUI. A file opened twice in one process
+    while its writer appends (the Simulate tab following its run, the Play tab showing it)
+    fails to read through the second handle ("can't insert duplicate key"), so the tabs
+    share one handle, closed when the last of them lets it go."""
+
+    def __init__(self):
+        self._open: dict[Path, list] = {}  # file -> [recording, users]
+
+    def open(self, path: Path) -> Recording:
+        with FILES:
+            key = Path(path).resolve()
+            if key in self._open:
+                self._open[key][1] += 1
+                self._open[key][0].refresh()
+            else:
+                self._open[key] = [Recording.open(path), 1]
+            return self._open[key][0]
+
+    def close(self, recording: Recording) -> None:
+        with FILES:
+            key = Path(recording.path).resolve()
+            entry = self._open.get(key)
+            if entry is None or entry[0] is not recording:
+                return
+            entry[1] -= 1
+            if entry[1] == 0:
+                del self._open[key]
+                recording.close()
+
+
+SHARED = SharedFiles()
 
 
 class FrameReader:
@@ -24,8 +61,7 @@ class FrameReader:
         self._surface = False
         self._closed = False
         self._wake = threading.Condition()
-        self._thread = threading.Thread(target=self._read_ahead, daemon=True)
-        self._thread.start()
+        threading.Thread(target=self._read_ahead, daemon=True).start()
 
     def frame(self, index: int) -> Frame:
         """Frame ``index`` (read now unless it is ready), and read on from it."""
@@ -43,7 +79,10 @@ class FrameReader:
         return item if item is not None else self._load(index, surface)
 
     def _load(self, index: int, surface: bool):
-        frame = self.recording.frame(index)  # h5py serialises the threads' reads
+        with FILES:
+            if self._closed:  # the recording may be closed: read nothing more
+                return None
+            frame = self.recording.frame(index)
         item = self.surfaces(frame) if surface else frame
         with self._wake:
             self._ready[(index, surface)] = item
@@ -69,11 +108,10 @@ class FrameReader:
             self._load(*missing)
 
     def close(self) -> None:
-        """Stop reading ahead (before the recording is closed)."""
+        """Stop reading ahead (call it holding FILES, then close the recording)."""
         with self._wake:
             self._closed = True
             self._wake.notify()
-        self._thread.join()
 
 
 class PlayClock:

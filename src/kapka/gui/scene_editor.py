@@ -53,10 +53,10 @@ def corners(kind: str, item: dict, scene: Scene) -> tuple[np.ndarray, np.ndarray
     return np.asarray(item["min"], float), np.asarray(item["max"], float)
 
 
-def placed(kind: str, item: dict, lower, upper) -> dict:
-    """``item`` moved or resized to the box (lower, upper)."""
+def placed(kind: str, item: dict, lower, upper, digits: int = 4) -> dict:
+    """``item`` moved or resized to the box (lower, upper), rounded to ``digits`` decimals."""
     item = dict(item)
-    lower, upper = [round(float(v), 6) for v in lower], [round(float(v), 6) for v in upper]
+    lower, upper = ([round(float(v), digits) for v in corner] for corner in (lower, upper))
     if kind == "bodies":
         item["centre"] = [(lo + hi) / 2 for lo, hi in zip(lower, upper, strict=True)]
         sides = [hi - lo for lo, hi in zip(lower, upper, strict=True)]
@@ -172,8 +172,9 @@ class SceneEditor:
 
     def set_box(self, kind: str, k: int, lower, upper) -> None:
         """Move or resize item ``k`` of ``kind`` to the box (lower, upper)."""
-        d = self.scene.dimension
-        self.lists[kind][k] = placed(kind, self.lists[kind][k], lower[:d], upper[:d])
+        d, size = self.scene.dimension, np.ptp([self.scene.container.min, self.scene.container.max])
+        digits = max(4, 4 - int(np.floor(np.log10(size))))  # 1e-4 of the container or finer
+        self.lists[kind][k] = placed(kind, self.lists[kind][k], lower[:d], upper[:d], digits)
         self.edited.add(kind)
         self._chosen()
         self.on_change()

@@ -17,6 +17,7 @@ from ..recording import Recording, RecordingError
 from ..scene import Scene, SceneError, builtin_scenes, load_scene, schema
 from ..simulation import initial_fluid
 from .jobs import SimulationJob
+from .playback import FILES, SHARED
 from .scene_editor import SceneEditor
 from .view import FluidView
 
@@ -80,9 +81,10 @@ class SimulateTab:
         directory: Path,
         open_in_player: Callable[[Path], None],
         finished: Callable[[Path], None],
+        release: Callable[[Path], None],
     ):
         self.server, self.view, self.directory = server, view, directory
-        self.open_in_player, self.finished = open_in_player, finished
+        self.open_in_player, self.finished, self.release = open_in_player, finished, release
         self.job: SimulationJob | None = None
         self.scene: Scene | None = None  # the chosen scene as loaded, before the form
         self._spacing_edited = False
@@ -285,6 +287,7 @@ class SimulateTab:
             return
         self.error.content = ""
         output = self.directory / self.output.value.strip()
+        self.release(output)  # the player lets go of a recording the run rewrites
         self.preview(scene, again=True)  # the new run starts from these particles
         self.job = SimulationJob(
             self._source(self.scene_choice.value),
@@ -316,7 +319,7 @@ class SimulateTab:
                 continue
             if job is not watched:
                 if recording is not None:
-                    recording.close()
+                    SHARED.close(recording)
                 recording, watched = None, job
             state = job.poll()
             recording = self._follow(job, recording)
@@ -325,7 +328,7 @@ class SimulateTab:
             elif self.stop.visible:
                 self._finish(state)
                 if recording is not None:
-                    recording.close()
+                    SHARED.close(recording)
                     recording = None
 
     def _follow(self, job: SimulationJob, recording: Recording | None) -> Recording | None:
@@ -333,19 +336,22 @@ class SimulateTab:
         now = time.monotonic()
         if now - self._last_view < VIEW_INTERVAL or self.view.owner != "simulate":
             return recording
-        try:
-            if recording is None:
-                if not job.output.exists():
-                    return None
-                recording = Recording.open(job.output)
-            recording.refresh()
-            if recording.frame_count:
-                frame = recording.frame(-1)
-                self.view.show("simulate", frame.position, frame.velocity, frame.density)
-                self.view.show_bodies("simulate", frame.bodies)
-                self._last_view = now
-        except (RecordingError, OSError, KeyError):
-            return None  # not fully created yet: try again on the next tick
+        with FILES:  # the Play tab may read the same file
+            try:
+                if recording is None:
+                    if job.state.status != "running":  # the file may still be the last run's
+                        return None
+                    recording = SHARED.open(job.output)
+                recording.refresh()
+                if recording.frame_count:
+                    frame = recording.frame(-1)
+                    self.view.show("simulate", frame.position, frame.velocity, frame.density)
+                    self.view.show_bodies("simulate", frame.bodies)
+                    self._last_view = now
+            except (RecordingError, OSError, KeyError):
+                if recording is not None:
+                    SHARED.close(recording)
+                return None  # not fully created yet: try again on the next tick
         return recording
 
     def _show_progress(self, state) -> None:

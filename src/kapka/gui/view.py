@@ -75,8 +75,9 @@ class ColourScale:
     def set_range(self, low: float, high: float) -> None:
         self._setting = True
         try:
-            step = 10.0 ** np.floor(np.log10(max(abs(high - low), 1e-9)) - 2)
-            self.low.step = self.high.step = float(step)
+            digits = int(2 - np.floor(np.log10(max(abs(high - low), 1e-9))))  # 3 significant
+            for number in (self.low, self.high):
+                number.step, number.precision = 10.0**-digits, max(digits, 0)
             self.low.value, self.high.value = float(low), float(high)
         finally:
             self._setting = False
@@ -97,11 +98,11 @@ class ColourScale:
 
     def _legend_html(self) -> str:
         if self.colour_by not in UNITS:
-            return "<div style='font-size:0.8em;color:#666'>colour: none</div>"
+            return "<div class='kapka-legend' style='font-size:0.8em;color:#666'>colour: none</div>"
         low, high = self.range()
         stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f})" for r, g, b in VIRIDIS)
         return (
-            "<div style='font-size:0.8em'>"
+            "<div class='kapka-legend' style='font-size:0.8em'>"
             f"<div>colour: {self.colour_by} [{UNITS[self.colour_by]}]</div>"
             f"<div style='height:10px;background:linear-gradient(to right,{stops})'></div>"
             "<div style='display:flex;justify-content:space-between'>"

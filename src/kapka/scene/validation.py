@@ -46,6 +46,7 @@ def check_scene(scene: Scene, label: str) -> None:
         _check_inlet(scene, i, label)
     for i, body in enumerate(scene.bodies):
         _check_body(scene, body, label, f"bodies.{i}")
+    _check_overlaps(scene, label)
     for i, block in enumerate(scene.blocks):
         where = f"blocks.{i}"
         if block.mesh is not None:
@@ -128,6 +129,43 @@ def _check_body(scene: Scene, body, label: str, where: str) -> None:
                 f"{label}: {where}: the body at [{_fmt(body.centre)}] reaches outside the "
                 f"container [{_fmt(c.min)}]..[{_fmt(c.max)}] along {'xyz'[axis]}"
             )
+
+
+def _solid(item, d: int) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """A box body or obstacle as (lower, upper, None), a sphere body as (centre, centre, r)."""
+    if getattr(item, "shape", "box") == "sphere":
+        centre = np.asarray(item.centre[:d], float)
+        return centre, centre, item.size[0] / 2
+    if hasattr(item, "centre"):
+        centre, half = np.asarray(item.centre[:d], float), np.asarray(item.size[:d], float) / 2
+        return centre - half, centre + half, None
+    return np.asarray(item.min[:d], float), np.asarray(item.max[:d], float), None
+
+
+def _overlap(a, b) -> bool:
+    """Whether two solids of _solid share a volume (touching is no overlap)."""
+    (lo_a, hi_a, r_a), (lo_b, hi_b, r_b) = a, b
+    if r_a is not None and r_b is not None:
+        return float(np.linalg.norm(lo_a - lo_b)) < r_a + r_b
+    if r_a is not None or r_b is not None:  # a sphere and a box: the box's point nearest
+        (centre, _, r), (lo, hi, _) = (a, b) if r_a is not None else (b, a)
+        return float(np.linalg.norm(np.clip(centre, lo, hi) - centre)) < r
+    return bool(np.all(np.minimum(hi_a, hi_b) > np.maximum(lo_a, lo_b)))
+
+
+def _check_overlaps(scene: Scene, label: str) -> None:
+    """Bodies start clear of the box obstacles and of each other (no solid meets a body but
+    through the fluid)."""
+    d = scene.dimension
+    bodies = [(f"bodies.{i}", b) for i, b in enumerate(scene.bodies) if b.mesh is None]
+    boxes = [(f"obstacles.{i}", o) for i, o in enumerate(scene.obstacles) if o.mesh is None]
+    for k, (where, body) in enumerate(bodies):
+        for other, solid in boxes + bodies[k + 1 :]:
+            if _overlap(_solid(body, d), _solid(solid, d)):
+                raise SceneError(
+                    f"{label}: {where}: the body at [{_fmt(body.centre)}] overlaps {other}; "
+                    "a body must start clear of the obstacles and the other bodies"
+                )
 
 
 def _check_inlet(scene: Scene, index: int, label: str) -> None:

@@ -262,7 +262,7 @@ def test_playing_at_1x_draws_every_frame(serve, page, tmp_path):
     received.clear()
     page.get_by_role("button", name="Play/Pause", exact=True).click()
     page.get_by_text(re.compile(r"^Frame 60 / 60 .* paused")).wait_for(timeout=10_000)
-    points = 512 * 12  # the positions alone, float32
+    points = 512 * 6  # the positions alone (float16)
     drawn = sum(size > points for size in received)
     assert drawn >= 0.75 * 60, f"{drawn} of 60 frames drawn at 1x"
 

@@ -218,12 +218,15 @@ class FluidView:
                     colors=colours,
                     point_size=self._point_size,
                     point_shape="circle",
-                    precision="float32",
+                    precision="float16",  # half the bytes a frame; 1 part in 2000 of the extent
                 )
             else:
                 self._cloud.points = points
                 self._cloud.colors = colours
             self._cloud.point_size = self._point_size
+        # send now: viser otherwise gathers messages for 1/60 s, and of two frames' points in
+        # one gathering only the second reaches the page
+        self.server.flush()
 
     def show_surface(self, owner: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
         """Draw the fluid as a surface mesh instead of points."""

@@ -84,7 +84,8 @@ def open_gui(page, url):
 
 
 def quiet(page) -> None:
-    """No notification or tooltip in the next picture."""
+    """No notification, open list or tooltip in the next picture."""
+    page.keyboard.press("Escape")
     page.mouse.move(5, 400)
     close = page.locator(".mantine-Notification-closeButton")
     if close.count():

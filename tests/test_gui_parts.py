@@ -19,7 +19,7 @@ from kapka.scene import SceneError
 pytest.importorskip("viser", reason="the gui extra (viser) is not installed")
 
 from kapka.gui import playback  # noqa: E402
-from kapka.gui.export_panel import command, zipped  # noqa: E402
+from kapka.gui.export_panel import FORMATS, command, zipped  # noqa: E402
 from kapka.gui.scene_editor import corners, new_item, placed, toml_inline  # noqa: E402
 
 
@@ -142,6 +142,17 @@ def test_the_export_panel_runs_the_export_commands(small_recording, tmp_path):
         assert sorted(archive.namelist()) == sorted(
             f"small_ply/{p.name}" for p in folder.glob("*.ply")
         )
+
+
+@pytest.mark.parametrize("label", FORMATS)
+def test_every_export_format_of_the_panel_writes_its_file_with_progress(label, small_recording):
+    pytest.importorskip("vtkmodules", reason="the export extra (vtk) is not installed")
+    result = kapka_cli(*command(label, small_recording, "0:2"), "--progress-json")
+    assert result.returncode == 0, result.stderr
+    lines = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    assert lines[-1] == {"done": 2, "total": 2}
+    written = small_recording.parent / result.stdout.splitlines()[-1].rpartition(" -> ")[2]
+    assert written.exists() and written != small_recording.parent
 
 
 @pytest.mark.parametrize(

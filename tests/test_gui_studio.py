@@ -306,6 +306,8 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
     # by number: a taller obstacle
     set_vector(page, "Upper x, y, z [m]", [moved_upper[0], 0.25, moved_upper[2]])
     page.wait_for_timeout(500)
+    quiet(page)
+    picture(page, "edit")  # the manual's picture
     field(page, "Save as").fill("edited.toml")
     page.get_by_role("button", name="Save scene").click()
     page.get_by_text("Saved edited.toml").wait_for()
@@ -323,6 +325,8 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
     page.get_by_text("Export", exact=True).click()
     page.get_by_role("button", name="Start export").click()
     page.get_by_text("Done:").wait_for(timeout=60_000)
+    quiet(page)
+    picture(page, "export")  # the manual's picture
     page.get_by_role("button", name="Download").click()
     with page.expect_download() as download:  # the link in the notification
         page.locator("a[download='simulation.usdc']").click()

@@ -232,7 +232,7 @@ def _add_export_parsers(sub) -> None:
         "--fps", type=float, help="movie frame rate (default: real time, the recording's rate)"
     )
     render.add_argument(
-        "--range", metavar="LOW:HIGH", help="colour range (default: 0 to the free-fall speed)"
+        "--range", metavar="LOW:HIGH", help="colour range (default: the scene's, as in the GUI)"
     )
     _add_options(render, View, "picture", flags={"colour_by": ("--colour", "--color")})
     _add_options(render, SurfaceOptions, "surface reconstruction (lengths in particle radii)")

@@ -101,7 +101,8 @@ class ExportPanel:
             return
         line = state.summary[-1] if state.summary else ""
         self.result = source.parent / line.rpartition(" -> ")[2].strip()
-        self.status.content = f"**Done:** {line}"
+        written = line.partition(": ")[2].partition(" in ")[0]  # "7 frames"
+        self.status.content = f"**Done:** {self.result.name}, {written}, in {source.parent}"
         self.download.visible = self.result.exists()
 
     def send(self, client: viser.ClientHandle | None) -> None:

@@ -89,6 +89,7 @@ class SceneEditor:
         self.lists: dict[str, list[dict]] = {kind: [] for kind in KINDS}
         self.edited: set[str] = set()
         self._handle = None  # the chosen box's transform handle in the view
+        self._shown = True  # the Simulate tab has the view
         self._filling = False
         gui = server.gui
         self.choice = gui.add_dropdown(
@@ -179,6 +180,11 @@ class SceneEditor:
         self._chosen()
         self.on_change()
 
+    def show_handle(self, shown: bool) -> None:
+        """Show the chosen box's outline and handle, or hide them (the player has the view)."""
+        self._shown = shown
+        self._chosen()
+
     def _chosen(self) -> None:
         """Show the chosen item's corners in the fields and its handles in the view."""
         if self._filling:
@@ -201,7 +207,7 @@ class SceneEditor:
             else ""
         )
         self.remove.disabled = picked is None
-        if box is None:
+        if box is None or not self._shown:
             self.server.scene.remove_by_name("/editing")
             return
         self._filling = True

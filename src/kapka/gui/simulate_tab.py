@@ -124,6 +124,7 @@ class SimulateTab:
             self.gravity.on_update(lambda _: self._validate())
         with gui.add_folder("Edit scene", expand_by_default=False):
             self.editor = SceneEditor(server, self._validate)
+            view.on_claim(lambda owner: self.editor.show_handle(owner == "simulate"))
             self.save_name = gui.add_text(
                 "Save as", "my_scene.toml", hint=f"A scene file to write in {directory}"
             )

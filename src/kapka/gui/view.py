@@ -123,10 +123,18 @@ class FluidView:
         self._bounds: tuple | None = None  # the container the camera was last aimed at
         self._bodies: list = []  # the bodies' meshes, placed every frame
         self._last: tuple | None = None  # the last particles drawn, for a redraw
+        self._listeners: list[Callable[[str], None]] = []
         self.colour = ColourScale(server.gui, self.redraw)
 
     def claim(self, owner: str) -> None:
-        self.owner = owner
+        """Give the view to a tab; the listeners hear when it changes hands."""
+        if owner != self.owner:
+            self.owner = owner
+            for listener in self._listeners:
+                listener(owner)
+
+    def on_claim(self, listener: Callable[[str], None]) -> None:
+        self._listeners.append(listener)
 
     def show_scene(self, scene: Scene) -> None:
         """Draw the container, obstacles, meshes, bodies and openings of ``scene``, size the

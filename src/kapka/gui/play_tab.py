@@ -18,6 +18,9 @@ from .view import FluidView
 DEFAULT_FILE = "simulation.nk"
 STEP = 5  # frames per back / forward press, as in the original program
 MAX_REDRAWS = 60.0  # view updates per second at most; faster playback skips frames
+# draws may come closer than 1 / MAX_REDRAWS by this factor, so that a late frame does not
+# delay the ones after it (at a recording's 60 frames a second every frame is still drawn)
+CATCH_UP = 0.75
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
 LIST_INTERVAL = 2.0  # s between looks at the folder for new recordings
 FIT_FRAMES = 20  # frames sampled for "Fit to the recording"
@@ -319,11 +322,11 @@ class PlayTab:
         while True:
             with self._lock:
                 rec, playing = self.recording, self.playing
-                # the next frame when it is due, but at most MAX_REDRAWS draws a second
+                # the next frame when it is due, but about MAX_REDRAWS draws a second at most
                 wait = (
                     max(
                         self.clock.wait(self.index + 1),
-                        last_draw + 1 / MAX_REDRAWS - time.monotonic(),
+                        last_draw + CATCH_UP / MAX_REDRAWS - time.monotonic(),
                     )
                     if playing
                     else 0.2

@@ -64,6 +64,16 @@ class ColourScale:
     def range(self) -> tuple[float, float]:
         return float(self.low.value), max(float(self.high.value), float(self.low.value) + 1e-9)
 
+    def set_scene(self, scene: Scene) -> None:
+        """Follow a new scene: its default range, unless it is the one shown before (so that
+        a typed range stays while the scene is edited)."""
+        same = self.scene is not None and all(
+            default_range(self.scene, q) == default_range(scene, q) for q in UNITS
+        )
+        self.scene = scene
+        if not same:
+            self.use_default()
+
     def use_default(self) -> None:
         """The scene's default range for the chosen quantity (a new scene, run or recording)."""
         if self.scene is not None and self.colour_by in UNITS:
@@ -138,7 +148,7 @@ class FluidView:
 
     def show_scene(self, scene: Scene) -> None:
         """Draw the container, obstacles, meshes, bodies and openings of ``scene``, size the
-        points to its particles and take its default colour range; the camera is aimed anew
+        points to its particles and follow its colour range; the camera is aimed anew
         only when the container changed, so starting a run does not move the view."""
         scene_api = self.server.scene
         scene_api.remove_by_name("/meshes")
@@ -171,8 +181,7 @@ class FluidView:
         else:
             scene_api.remove_by_name("/openings")
         self._point_size = 2.0 * scene.fluid.particle_radius
-        self.colour.scene = scene
-        self.colour.use_default()
+        self.colour.set_scene(scene)
         bounds = (scene.dimension, tuple(scene.container.min), tuple(scene.container.max))
         if bounds != self._bounds:
             self._bounds = bounds

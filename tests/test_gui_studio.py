@@ -25,6 +25,7 @@ import kapka
 from kapka.colours import default_range
 from kapka.gui.play_tab import percentile_range
 from kapka.gui.playback import FrameReader
+from kapka.gui.scene_editor import new_item
 from kapka.gui.simulate_tab import kernels_compiled
 
 pytestmark = needs_chromium
@@ -278,17 +279,18 @@ def grab_red_arrow(page) -> tuple[float, float]:
 
 def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path):
     open_gui(page, serve("gui", "--dir", "."))
+    field(page, "Scene").click()
+    page.get_by_role("option", name="dam_break", exact=True).click()
+    page.wait_for_timeout(500)
     field(page, "Duration [s]").fill("0.1")
     field(page, "Duration [s]").press("Tab")
     page.get_by_text("Edit scene").click()
     page.get_by_role("button", name="Obstacle", exact=True).click()
     page.wait_for_timeout(1000)
     lower, upper = vector(page, "Lower x, y, z [m]"), vector(page, "Upper x, y, z [m]")
-    assert lower == [0.24, 0.0, 0.24] and upper == [
-        0.36,
-        0.16,
-        0.36,
-    ]  # 20% of the box, on the floor
+    new = new_item("obstacles", kapka.load_scene("dam_break"))  # a fifth of the tank, on its floor
+    assert lower == pytest.approx(new["min"], abs=1e-3) and lower[1] == 0.0
+    assert upper == pytest.approx(new["max"], abs=1e-3)
     # by handle: drag the x arrow to the right
     quiet(page)
     x, y = grab_red_arrow(page)
@@ -320,7 +322,7 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
         assert rec.scene.obstacles[0].max == saved.obstacles[0].max  # Start ran the edited scene
         assert rec.status == "completed"
     page.get_by_role("button", name="Open in player").click()
-    page.get_by_text(re.compile(r"^Frame 0 / 6")).wait_for()
+    page.get_by_text(re.compile(r"^Frame 0 / 6 ")).wait_for()  # 0.1 s at 60 frames a second
     view_is_not_blank(page, "studio_play")
     page.get_by_text("Export", exact=True).click()
     page.get_by_role("button", name="Start export").click()

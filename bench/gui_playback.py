@@ -23,18 +23,8 @@ import numpy as np
 
 import kapka
 from kapka.bench import radius_for
+from kapka.gui.browser import CHROMIUM, HEADLESS_FLAGS
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--enable-unsafe-swiftshader",
-]
 RATE = 60.0  # recorded frames per simulated second
 
 
@@ -79,7 +69,7 @@ def updates_per_second(path: Path, seconds: float) -> list[float]:
     arrivals: list[float] = []
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=list(HEADLESS_FLAGS))
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.on(
                 "websocket",

@@ -149,3 +149,18 @@ def test_bodies_are_exported_and_drawn(tmp_path):
         (image[..., 0] > 180) & (image[..., 1] > 100) & (image[..., 1] < 150) & (image[..., 2] < 80)
     )
     assert orange.sum() > 200  # the box, drawn
+
+
+def test_a_body_starts_at_its_placement_turned_by_its_rotation():
+    """The pose the simulation starts a body from (and the GUI's preview draws it at)."""
+    from kapka.bodies import initial_pose, make_body, quaternion_from_degrees
+
+    turned = {"centre": [0.3, 0.1], "size": [0.04, 0.02], "rotate": [0.0, 0.0, 30.0]}
+    scene = kapka.load_scene("float", {"bodies": [{**turned, "density": 500.0}]})
+    centre, orientation = initial_pose(scene.bodies[0])
+    assert centre.tolist() == [0.3, 0.1, 0.0]
+    np.testing.assert_allclose(orientation, quaternion_from_degrees([0.0, 0.0, 30.0]))
+    assert orientation[0] == pytest.approx(np.cos(np.radians(15.0)))
+    body = make_body(scene.bodies[0], 2, scene.spacing, 2)
+    np.testing.assert_array_equal(body.centre, centre)
+    np.testing.assert_array_equal(body.orientation, orientation)

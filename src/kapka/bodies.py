@@ -117,25 +117,32 @@ def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )  # fmt: skip
 
 
+def initial_pose(body) -> tuple[np.ndarray, np.ndarray]:
+    """Where a ``[[bodies]]`` entry starts: its centre of mass (3,) and its orientation
+    quaternion (w, x, y, z); a mesh is placed already, so it starts unturned."""
+    if body.mesh is not None:
+        from . import meshes
+
+        return np.asarray(meshes.placed(body, True).center_mass, float), np.array([1.0, 0, 0, 0])
+    return np.array([*body.centre, 0.0, 0.0][:3], float), quaternion_from_degrees(body.rotate)
+
+
 def make_body(body, dimension: int, spacing: float, layers: int) -> RigidBody:
     """A scene's ``[[bodies]]`` entry as a RigidBody: its particles (module docstring), mass
     and inertia (of the exact shape: a box, a sphere or disc, or the mesh by trimesh)."""
     from . import meshes
 
     d = dimension
+    centre, orientation = initial_pose(body)
     if body.mesh is not None:
         mesh = meshes.placed(body, True)
         volume = float(mesh.volume)
         density = body.density if body.mass is None else body.mass / volume
-        centre = np.asarray(mesh.center_mass, float)
         mesh.apply_translation(-centre)
         inertia = np.asarray(mesh.moment_inertia, float) * density  # per unit density
         mass = density * volume
         local = meshes.wall_particles(mesh, spacing, layers, outward=False).astype(float)
-        orientation = np.array([1.0, 0.0, 0.0, 0.0])  # the mesh is placed already
     else:
-        centre = np.array([*body.centre, 0.0, 0.0][:3], float)
-        orientation = quaternion_from_degrees(body.rotate)
         if body.shape == "box":
             sides = np.array([*body.size, 1.0, 1.0][:3], float)
             volume = float(np.prod(sides[:d]))

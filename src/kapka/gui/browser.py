@@ -15,6 +15,20 @@ import html
 
 import viser
 
+# Debian's Chromium as the GUI's browser tests and playback benchmark start it: headless, as
+# root, with no calls home (refused on a closed network), WebGL drawn in software
+CHROMIUM = "/usr/bin/chromium"
+HEADLESS_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--enable-unsafe-swiftshader",
+)
+
 # arrow keys on a slider step the slider alone: they stop before viser's camera sees them;
 # a label's text field gets the id the label points at
 PAGE_FIXES = """

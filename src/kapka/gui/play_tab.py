@@ -66,8 +66,9 @@ def percentile_range(reader: FrameReader, colour_by: str) -> tuple[float, float]
         values.append(
             np.linalg.norm(frame.velocity, axis=1) if colour_by == "speed" else frame.density
         )
-    values = np.concatenate(values) if values else np.zeros(1)
-    low, high = np.percentile(values, [1, 99]) if len(values) else (0.0, 1.0)
+    if not values:  # no frame written yet
+        return 0.0, 1.0
+    low, high = np.percentile(np.concatenate(values), [1, 99])
     return (0.0 if colour_by == "speed" else float(low)), float(high)
 
 
@@ -170,32 +171,34 @@ class PlayTab:
         with self._lock:
             if self.recording is None or self.recording.path.resolve() != path.resolve():
                 return
-            self.playing = False
+            self._close()
+            self.info.content = f"{path.name} is being written by a new run."
+            self.frame_text.content = "No recording open."
+
+    def _close(self) -> None:
+        """Stop playing and close the open recording (holding the lock)."""
+        self.playing = False
+        if self.recording is not None:
             self.reader.close()
             SHARED.close(self.recording)
             self.recording = self.reader = None
-            self.info.content = f"{path.name} is being written by a new run."
-            self.frame_text.content = "No recording open."
 
     def _chosen(self, claim: bool) -> None:
         path = self._labels.get(self.chooser.value)
         if path is not None and (self.recording is None or self.recording.path != path):
             self._open(path, claim)
 
-    def _claim(self) -> None:
-        """Take the view for the player: the recording's scene and its frame."""
-        if self.view.owner != "play" and self.recording is not None:
+    def _claim(self, again: bool = False) -> None:
+        """Take the view for the player: the recording's scene and its frame (``again``: draw
+        them also if the player has the view, a newly opened recording)."""
+        if (again or self.view.owner != "play") and self.recording is not None:
             self.view.claim("play")
             self.view.show_scene(self.recording.scene)
             self.show()
 
     def _open(self, path: Path, claim: bool) -> None:
         with self._lock:
-            self.playing = False
-            if self.recording is not None:
-                self.reader.close()
-                SHARED.close(self.recording)
-                self.recording = self.reader = None
+            self._close()
             rec = None
             try:
                 rec = SHARED.open(path)
@@ -216,9 +219,7 @@ class PlayTab:
             self._update_slider()
             self.frame_text.content = f"Frame 0 / {rec.frame_count - 1} · paused"
             if claim:
-                self.view.claim("play")
-                self.view.show_scene(scene)
-                self.show()
+                self._claim(again=True)
 
     @staticmethod
     def _surface_of(scene):
@@ -300,15 +301,15 @@ class PlayTab:
             rec = self.recording
             if rec is None or rec.frame_count == 0:
                 return
-            frame = self.reader.frame(self.index)
             if self.draw.value == "surface":
                 try:
-                    mesh = self.reader.surface(self.index)
+                    frame, mesh = self.reader.surface(self.index)
                 except ImportError:
                     self.frame_text.content = "The surface needs the export extra."
                     return
                 self.view.show_surface("play", mesh.vertices, mesh.triangles)
             else:
+                frame = self.reader.frame(self.index)
                 self.view.show("play", frame.position, frame.velocity, frame.density)
             self.view.show_bodies("play", frame.bodies)
             state = "playing" if self.playing else "paused"

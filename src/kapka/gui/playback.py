@@ -68,7 +68,7 @@ class FrameReader:
         return self._get(index, False)
 
     def surface(self, index: int):
-        """The surface mesh of frame ``index``, reconstructed ahead like the frames."""
+        """Frame ``index`` and its surface mesh, reconstructed ahead like the frames."""
         return self._get(index, True)
 
     def _get(self, index: int, surface: bool):
@@ -83,7 +83,7 @@ class FrameReader:
             if self._closed:  # the recording may be closed: read nothing more
                 return None
             frame = self.recording.frame(index)
-        item = self.surfaces(frame) if surface else frame
+        item = (frame, self.surfaces(frame)) if surface else frame
         with self._wake:
             self._ready[(index, surface)] = item
         return item

@@ -9,11 +9,11 @@ from collections.abc import Callable
 import numpy as np
 import viser
 
-from ..bodies import body_shape
+from ..bodies import body_shape, initial_pose
 from ..colours import COLOUR_BY, UNITS, VIRIDIS, WATER, colour_map, default_range
 from ..geometry import box_corners, to_3d
 from ..inlets import outline
-from ..meshes import placed, solids
+from ..meshes import solids
 from ..scene import Scene
 
 MAX_POINTS = 100_000  # above this many particles the view shows an even subsample
@@ -40,6 +40,7 @@ class ColourScale:
     def __init__(self, gui: viser.GuiApi, redraw: Callable[[], None]):
         self.redraw = redraw
         self.scene: Scene | None = None
+        self._setting = False  # set_range is setting the fields
         self.legend = gui.add_html("")
         with gui.add_folder("Colour scale", expand_by_default=False):
             self.quantity = gui.add_dropdown("Colour by", COLOUR_BY, initial_value="speed")
@@ -55,7 +56,6 @@ class ColourScale:
         self.reset.on_click(lambda _: self.use_default())
         for field in (self.low, self.high):
             field.on_update(lambda _: self._typed())
-        self._setting = False
 
     @property
     def colour_by(self) -> str:
@@ -79,8 +79,7 @@ class ColourScale:
         if self.scene is not None and self.colour_by in UNITS:
             self.set_range(*default_range(self.scene, self.colour_by))
         else:
-            self.legend.content = self._legend_html()
-            self.redraw()
+            self._changed()
 
     def set_range(self, low: float, high: float) -> None:
         self._setting = True
@@ -91,13 +90,16 @@ class ColourScale:
             self.low.value, self.high.value = float(low), float(high)
         finally:
             self._setting = False
-        self.legend.content = self._legend_html()
-        self.redraw()
+        self._changed()
 
     def _typed(self) -> None:
         if not self._setting:
-            self.legend.content = self._legend_html()
-            self.redraw()
+            self._changed()
+
+    def _changed(self) -> None:
+        """Show the new scale: the legend and the particles' colours."""
+        self.legend.content = self._legend_html()
+        self.redraw()
 
     def colours(self, velocity: np.ndarray, density: np.ndarray) -> np.ndarray:
         """uint8 RGB per particle on viridis over the range, or the water colour."""
@@ -168,9 +170,8 @@ class FluidView:
             handle = scene_api.add_mesh_simple(
                 f"/bodies/{k}", shape.vertices, shape.faces, color=(200, 120, 40)
             )
-            handle.position = tuple(
-                placed(item, True).center_mass if item.mesh else to_3d(item.centre)
-            )
+            centre, orientation = initial_pose(item)
+            handle.position, handle.wxyz = tuple(centre), tuple(orientation)
             self._bodies.append(handle)
         openings = [box_edges(o.min, o.max) for o in scene.outlets]
         openings += [outline(scene, i) for i in range(len(scene.inlets))]

@@ -313,6 +313,10 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
     field(page, "Save as").fill("edited.toml")
     page.get_by_role("button", name="Save scene").click()
     page.get_by_text("Saved edited.toml").wait_for()
+    written = (tmp_path / "edited.toml").read_text()
+    page.get_by_role("button", name="Save scene").click()  # again: the file is not replaced
+    page.get_by_text("Cannot save: edited.toml exists; choose another name").wait_for()
+    assert (tmp_path / "edited.toml").read_text() == written
     saved = kapka.load_scene(tmp_path / "edited.toml")
     assert saved.obstacles[0].max[1] == 0.25
     assert saved.obstacles[0].min[0] == pytest.approx(moved_lower[0], abs=1e-3)  # shown to 1 mm

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 import viser
 
+from ..files import atomic_output
 from ..recording import Recording, RecordingError
 from ..scene import Scene, SceneError, builtin_scenes, load_scene, schema
 from ..simulation import initial_fluid
@@ -261,12 +262,16 @@ class SimulateTab:
         if not name.endswith(".toml") or "/" in name or name == ".toml":
             self.saved.content = "**Cannot save:** give a file name such as my_scene.toml"
             return
+        if (self.directory / name).exists():  # a scene file of the user's, comments and all
+            self.saved.content = f"**Cannot save:** {name} exists; choose another name"
+            return
         try:
             text = self.described().to_toml()
         except SceneError as exc:
             self.saved.content = f"**Cannot save:** {exc}"
             return
-        (self.directory / name).write_text(text)
+        with atomic_output(self.directory / name) as temp:
+            temp.write_text(text)
         self.scene_choice.options = scene_choices(self.directory)
         self.saved.content = f"Saved {name}; it is in the Scene list."
 

@@ -130,7 +130,8 @@ def test_shared_files_give_one_handle_closed_by_its_last_user(small_recording):
 
 
 def test_the_export_panel_runs_the_export_commands(small_recording, tmp_path):
-    args = command("PLY files (particles)", small_recording, "0:3")
+    ply = next(label for label in FORMATS if label.startswith("PLY particles"))
+    args = command(ply, small_recording, "0:3")
     assert args[:4] == ["export", str(small_recording), "--format", "ply"]
     assert args[-2:] == ["--frames", "0:3"] and "--force" in args
     result = kapka_cli(*args, "--progress-json")

@@ -23,6 +23,7 @@ from browser import (
 
 import kapka
 from kapka.colours import default_range
+from kapka.gui.export_panel import FORMATS
 from kapka.gui.play_tab import percentile_range
 from kapka.gui.playback import FrameReader
 from kapka.gui.scene_editor import new_item
@@ -383,7 +384,8 @@ def test_the_player_draws_the_surface_and_exports_a_folder_as_a_zip(serve, page,
     page.get_by_text("Export", exact=True).click()
     export_as = field(page, "Export as")
     export_as.click()
-    page.get_by_role("option", name="PLY files (particles)", exact=True).click()
+    ply = next(label for label in FORMATS if label.startswith("PLY particles"))
+    page.get_by_role("option", name=ply, exact=True).click()
     field(page, "Frames").fill("0:4")
     page.get_by_role("button", name="Start export").click()
     page.get_by_text("Done:").wait_for(timeout=60_000)

@@ -12,16 +12,16 @@ from pathlib import Path
 
 import viser
 
+from ..export import EXPORTERS, SURFACE_FORMATS
 from .jobs import WorkerJob
 
-# what the panel offers: label -> the command's arguments after the recording
+# what the panel offers, from the export registries: label -> the command's arguments
 FORMATS = {
-    "USD stage (particles)": ["export", "--format", "usd"],
-    "PLY files (particles)": ["export", "--format", "ply"],
-    "VTK series (ParaView)": ["export", "--format", "vtk"],
-    "Surface mesh, USD": ["surface", "--format", "usd"],
-    "Surface meshes, PLY": ["surface", "--format", "ply"],
-    "Surface meshes, OBJ": ["surface", "--format", "obj"],
+    **{
+        f"{name.upper()} particles: {exporter.description}": ["export", "--format", name]
+        for name, exporter in EXPORTERS.items()
+    },
+    **{f"Surface mesh, {name.upper()}": ["surface", "--format", name] for name in SURFACE_FORMATS},
     "MP4 movie": ["render"],
 }
 SURFACES = [label for label, args in FORMATS.items() if args[0] == "surface"]

@@ -482,7 +482,7 @@ class Simulation:
     def time_step(self, sound_speed: float, max_dt: float | None) -> float:
         """The stable step for the current motion (checked for a blow-up first), reaching
         ``max_dt`` in equal steps when given. Incompressible solvers pass sound_speed 0."""
-        v_max, a_max = max_norms(self.v, self.a)
+        v_max, a_max = self.motion()
         self._check_motion(v_max, a_max)
         s = self.scene.simulation
         mat = self.material
@@ -513,11 +513,11 @@ class Simulation:
         if self.particle_count == 0:
             return 0.0
         rho0 = self.material.rest_density
-        excess = np.maximum(self.rho - rho0, 0.0)
-        mean_error = float(excess.mean()) / rho0
+        mean_excess, max_excess = self.compression()
+        mean_error = mean_excess / rho0
         stats = self.stats
         stats.max_mean_density_error = max(stats.max_mean_density_error, mean_error)
-        stats.max_density_error = max(stats.max_density_error, float(excess.max()) / rho0)
+        stats.max_density_error = max(stats.max_density_error, max_excess / rho0)
         if not math.isfinite(mean_error):
             self._blowup("a density became infinite or NaN", "the time step is too large")
         bound = self.scene.simulation.max_density_error
@@ -528,6 +528,15 @@ class Simulation:
                 self.solver.likely_cause("compression"),
             )
         return mean_error
+
+    def compression(self) -> tuple[float, float]:
+        """Mean and largest (rho_i - rho0)+ (kg/m^3) of the fluid particles now."""
+        excess = np.maximum(self.rho - self.material.rest_density, 0.0)
+        return float(excess.mean()), float(excess.max())
+
+    def motion(self) -> tuple[float, float]:
+        """Largest |v| and |a| now (NaN if any is not finite)."""
+        return max_norms(self.v, self.a)
 
     def energy(self) -> float:
         """The fluid's energy (J): kinetic, gravitational under the full gravity (from the

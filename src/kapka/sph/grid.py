@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .targets import two_targets
+
 OUTSIDE = -1
 CELLS_PER_SUPPORT = 2  # cells per support radius along each axis
 
@@ -72,15 +74,22 @@ def _cell_coord(value, origin, inv_cell):
     return int(np.floor((value - origin) * inv_cell))
 
 
+@njit(cache=True, inline="always")
+def cell_of(i, x, origin, inv_cell, dims, out):
+    """Flattened cell index of particle i, or OUTSIDE for one beyond the domain."""
+    gx = _cell_coord(x[i, 0], origin[0], inv_cell)
+    gy = _cell_coord(x[i, 1], origin[1], inv_cell)
+    gz = _cell_coord(x[i, 2], origin[2], inv_cell) if dims[2] > 1 else 0
+    inside = 0 <= gx < dims[0] and 0 <= gy < dims[1] and 0 <= gz < dims[2]
+    out[i] = (gx * dims[1] + gy) * dims[2] + gz if inside else OUTSIDE
+
+
+@two_targets(cell_of)
 @njit(cache=True, parallel=True)
 def cell_indices(x, origin, inv_cell, dims, out):
-    """Flattened cell index of every particle, or OUTSIDE for one beyond the domain."""
+    """:func:`cell_of` every particle."""
     for i in prange(x.shape[0]):
-        gx = _cell_coord(x[i, 0], origin[0], inv_cell)
-        gy = _cell_coord(x[i, 1], origin[1], inv_cell)
-        gz = _cell_coord(x[i, 2], origin[2], inv_cell) if dims[2] > 1 else 0
-        inside = 0 <= gx < dims[0] and 0 <= gy < dims[1] and 0 <= gz < dims[2]
-        out[i] = (gx * dims[1] + gy) * dims[2] + gz if inside else OUTSIDE
+        cell_of(i, x, origin, inv_cell, dims, out)
 
 
 @njit(cache=True, inline="always")
@@ -135,38 +144,29 @@ def counting_sort(cells, start, order):
     start[cell_count] = cells.shape[0]
 
 
-@njit(cache=True, parallel=True)
-def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count):
-    """Neighbours within h of the query points xq[i], i in ``queries``, among the sorted
-    points xs.
-
-    Writes up to nbr.shape[1] indices into nbr[i] and the true neighbour count into count[i];
-    the caller grows nbr and calls again if count.max() exceeds the capacity. A point of xs at
-    the query point itself is listed too (every pair term vanishes at zero distance; the
-    density sum wants it; skipping it costs 40% of the search).
-    """
+@njit(cache=True, inline="always")
+def neighbours_of(m, xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count):
+    """Neighbours within h of the query point xq[i], i = queries[m], among the sorted points
+    xs (:func:`build_neighbour_lists`)."""
     capacity = nbr.shape[1]
     h2 = h * h
     reach = CELLS_PER_SUPPORT
-    for m in prange(queries.shape[0]):
-        i = queries[m]
-        px = xq[i, 0]
-        py = xq[i, 1]
-        pz = xq[i, 2]
-        gx = _cell_coord(px, origin[0], inv_cell)
-        gy = _cell_coord(py, origin[1], inv_cell)
-        gz = _cell_coord(pz, origin[2], inv_cell) if dims[2] > 1 else 0
-        y0 = max(gy - reach, 0)
-        y1 = min(gy + reach, dims[1] - 1)
-        if dims[2] == 1:  # 2D: the cells along y form the contiguous run
-            cy0, cy1, run0, run1 = 0, 0, y0, y1
-        else:
-            cy0, cy1 = y0, y1
-            run0, run1 = max(gz - reach, 0), min(gz + reach, dims[2] - 1)
-        k = 0
-        if run0 > run1:  # a query beyond the grid's cells along the run: nothing in reach
-            count[i] = 0
-            continue
+    i = queries[m]
+    px = xq[i, 0]
+    py = xq[i, 1]
+    pz = xq[i, 2]
+    gx = _cell_coord(px, origin[0], inv_cell)
+    gy = _cell_coord(py, origin[1], inv_cell)
+    gz = _cell_coord(pz, origin[2], inv_cell) if dims[2] > 1 else 0
+    y0 = max(gy - reach, 0)
+    y1 = min(gy + reach, dims[1] - 1)
+    if dims[2] == 1:  # 2D: the cells along y form the contiguous run
+        cy0, cy1, run0, run1 = 0, 0, y0, y1
+    else:
+        cy0, cy1 = y0, y1
+        run0, run1 = max(gz - reach, 0), min(gz + reach, dims[2] - 1)
+    k = 0
+    if run0 <= run1:  # else a query beyond the grid's cells along the run: nothing in reach
         for cx in range(max(gx - reach, 0), min(gx + reach + 1, dims[0])):
             for cy in range(cy0, cy1 + 1):
                 row = (cx * dims[1] + cy) * dims[2]
@@ -178,7 +178,22 @@ def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h
                         if k < capacity:
                             nbr[i, k] = j
                         k += 1
-        count[i] = k
+    count[i] = k
+
+
+@two_targets(neighbours_of, trips=lambda xq, queries, *rest: queries.shape[0])
+@njit(cache=True, parallel=True)
+def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count):
+    """Neighbours within h of the query points xq[i], i in ``queries``, among the sorted
+    points xs.
+
+    Writes up to nbr.shape[1] indices into nbr[i] and the true neighbour count into count[i];
+    the caller grows nbr and calls again if count.max() exceeds the capacity. A point of xs at
+    the query point itself is listed too (every pair term vanishes at zero distance; the
+    density sum wants it; skipping it costs 40% of the search).
+    """
+    for m in prange(queries.shape[0]):
+        neighbours_of(m, xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count)
 
 
 @njit(cache=True, parallel=True)
@@ -237,12 +252,33 @@ def _wrapped_cell(c, n, period):
     return c if 0 <= c < n else -1
 
 
+@njit(cache=True, inline="always")
+def gather_row(i, src, order, dst):
+    """dst[i] = src[order[i]], a row of 2D arrays."""
+    for c in range(src.shape[1]):
+        dst[i, c] = src[order[i], c]
+
+
+@two_targets(gather_row, trips=lambda src, order, dst: order.shape[0])
 @njit(cache=True, parallel=True)
 def gather_rows(src, order, dst):
     """dst[i] = src[order[i]] for 2D arrays, in parallel."""
     for i in prange(order.shape[0]):
-        for c in range(src.shape[1]):
-            dst[i, c] = src[order[i], c]
+        gather_row(i, src, order, dst)
+
+
+@njit(cache=True, inline="always")
+def gather_value(i, src, order, dst):
+    """dst[i] = src[order[i]] of 1D arrays."""
+    dst[i] = src[order[i]]
+
+
+@two_targets(gather_value, trips=lambda src, order, dst: order.shape[0])
+@njit(cache=True, parallel=True)
+def gather_values(src, order, dst):
+    """dst[i] = src[order[i]] for 1D arrays, in parallel."""
+    for i in prange(order.shape[0]):
+        gather_value(i, src, order, dst)
 
 
 def cells_within_reach(geometry: GridGeometry, x: np.ndarray) -> np.ndarray:

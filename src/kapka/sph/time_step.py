@@ -12,14 +12,23 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .targets import two_targets
 
+
+@njit(cache=True, fastmath=True, inline="always")
+def symplectic_euler_of(i, x, v, a, dt):
+    """v += dt a, then x += dt v (semi-implicit Euler, Koschier et al. 2019 Sec. 4)."""
+    for c in range(3):
+        v[i, c] += dt * a[i, c]
+        x[i, c] += dt * v[i, c]
+
+
+@two_targets(symplectic_euler_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def symplectic_euler(x, v, a, dt):
-    """v += dt a, then x += dt v (semi-implicit Euler, Koschier et al. 2019 Sec. 4)."""
+    """Symplectic Euler for every particle."""
     for i in prange(x.shape[0]):
-        for c in range(3):
-            v[i, c] += dt * a[i, c]
-            x[i, c] += dt * v[i, c]
+        symplectic_euler_of(i, x, v, a, dt)
 
 
 @njit(cache=True, parallel=True)

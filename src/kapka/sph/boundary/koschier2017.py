@@ -51,6 +51,7 @@ from numba import njit, prange
 from ..grid import GridGeometry
 from ..kernels import kernel_constant, kernel_w
 from ..material import Material
+from ..targets import empty, flatnonzero, two_targets
 from .kernel_integrals import NODES, box_tables, half_space_tables
 from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum, obstacle_corners
 
@@ -111,9 +112,9 @@ class Koschier2017:
     def find_neighbours(self, x: np.ndarray) -> None:
         """Which fluid particles have a solid within reach (count 1) and which not (0)."""
         if self.count.shape[0] != x.shape[0]:
-            self.count = np.empty(x.shape[0], np.int32)
+            self.count = empty(x.shape[0], np.int32, like=x)
         within_reach(x, self.box_lower, self.box_upper, self.h, self.count)
-        self.near = np.flatnonzero(self.count)
+        self.near = flatnonzero(self.count)
 
     def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
         """The contact of the module docstring; returns how many particles it stopped."""
@@ -387,73 +388,102 @@ def psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, with_gradient
     return psi, g0, g1, g2
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def psi_sum_of(
+    m, x, near, lower, upper, sign, inv_h, F, G, dimension, gamma, with_gradient, out, grad
+):  # fmt: skip
+    """out_i = gamma Psi(x_i) (and grad_i = gamma grad Psi(x_i)) for i = near[m]."""
+    i = near[m]
+    psi, g0, g1, g2 = psi_at(
+        x[i, 0], x[i, 1], x[i, 2], lower, upper, sign, inv_h, F, G, dimension, with_gradient
+    )
+    out[i] = gamma * psi
+    if with_gradient:
+        grad[i, 0] = gamma * g0
+        grad[i, 1] = gamma * g1
+        grad[i, 2] = gamma * g2
+
+
+@two_targets(psi_sum_of, trips=lambda x, near, *rest: near.shape[0])
 @njit(cache=True, parallel=True, fastmath=True)
 def psi_sums(x, near, lower, upper, sign, inv_h, F, G, dimension, gamma, with_gradient, out, grad):
-    """out_i = gamma Psi(x_i) (and grad_i = gamma grad Psi(x_i)) for the particles ``near``."""
+    """gamma Psi (and its gradient) for the particles ``near``."""
     for m in prange(near.shape[0]):
-        i = near[m]
-        psi, g0, g1, g2 = psi_at(
-            x[i, 0], x[i, 1], x[i, 2], lower, upper, sign, inv_h, F, G, dimension, with_gradient
-        )
-        out[i] = gamma * psi
-        if with_gradient:
-            grad[i, 0] = gamma * g0
-            grad[i, 1] = gamma * g1
-            grad[i, 2] = gamma * g2
+        psi_sum_of(
+            m, x, near, lower, upper, sign, inv_h, F, G, dimension, gamma, with_gradient, out,
+            grad
+        )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def reach_of(i, x, lower, upper, h, count):
+    """count_i = 1 where some box meets the kernel support of x_i without containing it."""
+    near = 0
+    for k in range(lower.shape[0]):
+        meets = True
+        inside = True
+        for a in range(3):
+            meets = meets and x[i, a] - upper[k, a] < h and lower[k, a] - x[i, a] < h
+            inside = inside and x[i, a] - lower[k, a] >= h and upper[k, a] - x[i, a] >= h
+        if meets and not inside:
+            near = 1
+    count[i] = near
+    return near
+
+
+@two_targets(reach_of, counts=True)
 @njit(cache=True, parallel=True)
 def within_reach(x, lower, upper, h, count):
-    """count_i = 1 where some box meets the kernel support of x_i without containing it."""
+    """:func:`reach_of` of every particle; returns how many have a solid within reach."""
+    total = 0
     for i in prange(x.shape[0]):
-        near = 0
-        for k in range(lower.shape[0]):
-            meets = True
-            inside = True
-            for a in range(3):
-                meets = meets and x[i, a] - upper[k, a] < h and lower[k, a] - x[i, a] < h
-                inside = inside and x[i, a] - lower[k, a] >= h and upper[k, a] - x[i, a] >= h
-            if meets and not inside:
-                near = 1
-        count[i] = near
+        total += reach_of(i, x, lower, upper, h, count)
+    return total
 
 
+@njit(cache=True, inline="always")
+def project_particle(i, x, v, lower, upper, obstacles, dimension, margin):
+    """Move particle i, if closer than ``margin`` to the container's faces [lower, upper] or
+    inside an obstacle grown by ``margin``, to that distance from the face (the nearest one of
+    an obstacle), dropping its velocity into the solid; returns 1 if it moved, else 0."""
+    hit = 0
+    for a in range(dimension):
+        if x[i, a] < lower[a] + margin:
+            x[i, a] = lower[a] + margin
+            v[i, a] = max(v[i, a], 0.0)
+            hit = 1
+        elif x[i, a] > upper[a] - margin:
+            x[i, a] = upper[a] - margin
+            v[i, a] = min(v[i, a], 0.0)
+            hit = 1
+    for k in range(obstacles.shape[0]):
+        depth = np.inf
+        axis = -1
+        side = 0.0
+        for a in range(dimension):
+            below = x[i, a] - (obstacles[k, 0, a] - margin)
+            above = obstacles[k, 1, a] + margin - x[i, a]
+            if below <= 0.0 or above <= 0.0:
+                axis = -1
+                break
+            if below < depth:
+                depth, axis, side = below, a, -1.0
+            if above < depth:
+                depth, axis, side = above, a, 1.0
+        if axis >= 0:
+            x[i, axis] = obstacles[k, 0 if side < 0.0 else 1, axis] + side * margin
+            v[i, axis] = side * max(side * v[i, axis], 0.0)
+            hit = 1
+    return hit
+
+
+@two_targets(project_particle, counts=True)
 @njit(cache=True, parallel=True)
 def project_out(x, v, lower, upper, obstacles, dimension, margin):
-    """Move particles closer than ``margin`` to the container's faces [lower, upper] or inside
-    an obstacle grown by ``margin`` to that distance from the face (the nearest one of an
-    obstacle), dropping their velocity into the solid; returns how many it moved."""
+    """:func:`project_particle` for every particle; returns how many it moved."""
     moved = 0
     for i in prange(x.shape[0]):
-        hit = 0
-        for a in range(dimension):
-            if x[i, a] < lower[a] + margin:
-                x[i, a] = lower[a] + margin
-                v[i, a] = max(v[i, a], 0.0)
-                hit = 1
-            elif x[i, a] > upper[a] - margin:
-                x[i, a] = upper[a] - margin
-                v[i, a] = min(v[i, a], 0.0)
-                hit = 1
-        for k in range(obstacles.shape[0]):
-            depth = np.inf
-            axis = -1
-            side = 0.0
-            for a in range(dimension):
-                below = x[i, a] - (obstacles[k, 0, a] - margin)
-                above = obstacles[k, 1, a] + margin - x[i, a]
-                if below <= 0.0 or above <= 0.0:
-                    axis = -1
-                    break
-                if below < depth:
-                    depth, axis, side = below, a, -1.0
-                if above < depth:
-                    depth, axis, side = above, a, 1.0
-            if axis >= 0:
-                x[i, axis] = obstacles[k, 0 if side < 0.0 else 1, axis] + side * margin
-                v[i, axis] = side * max(side * v[i, axis], 0.0)
-                hit = 1
-        moved += hit
+        moved += project_particle(i, x, v, lower, upper, obstacles, dimension, margin)
     return moved
 
 
@@ -467,14 +497,14 @@ def _half(table, row, q):
     return table[row, k] * (1.0 - t) + table[row, k + 1] * t
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def wall_forces(
-    x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
+@njit(cache=True, fastmath=True, inline="always")
+def wall_force_of(
+    m, x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
     offset, closest, mat, out
 ):  # fmt: skip
     """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) and
-    no-slip friction nu_wall gamma sum_faces N / d_i v_i of the
-    particles ``near``, d_i = max(distance - ``offset``, ``closest``) from a face's real
+    no-slip friction nu_wall gamma sum_faces N / d_i v_i of particle
+    i = near[m], d_i = max(distance - ``offset``, ``closest``) from a face's real
     surface, T0 and N summed over the faces within reach and scaled so that their psi is
     Psi."""
     h = mat.h
@@ -483,52 +513,65 @@ def wall_forces(
     g0 = mat.gravity_x if mat.period_x == 0.0 else 0.0
     g1 = mat.gravity_y if mat.period_y == 0.0 else 0.0
     g2 = mat.gravity_z if mat.period_z == 0.0 else 0.0
+    i = near[m]
+    x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+    v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
+    psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
+    weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
+    t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
+    e0x = 0.0  # each axis' normal excess T0_n - T0_t
+    e0y = 0.0
+    e0z = 0.0
+    slip = 0.0  # sum of the faces' N (tabulated for h = 1) / d_i
+    for f in range(faces.shape[0]):
+        axis = int(faces[f, 0])
+        xa = x0 if axis == 0 else (x1 if axis == 1 else x2)
+        dist = faces[f, 2] * (xa - faces[f, 1])
+        if dist < 0.0 or dist >= h:
+            continue
+        if axis != 0 and (x0 < faces[f, 3] or x0 > faces[f, 6]):
+            continue
+        if axis != 1 and (x1 < faces[f, 4] or x1 > faces[f, 7]):
+            continue
+        if axis != 2 and (x2 < faces[f, 5] or x2 > faces[f, 8]):
+            continue
+        q = dist * inv_h
+        weight += _half(half, 0, q)
+        tangential0 = _half(half, 2, q)
+        t0 += tangential0
+        excess0 = _half(half, 1, q) - tangential0  # the normal is +-e_axis
+        if axis == 0:
+            e0x += excess0
+        elif axis == 1:
+            e0y += excess0
+        else:
+            e0z += excess0
+        slip += _half(half, 3, q) / max(dist - offset, closest)
+    scale = gamma * psi / weight if weight > 0.0 else 0.0
+    f0 = friction * scale * slip
+    a0 = f0 * v0
+    a1 = f0 * v1
+    a2 = f0 * v2
+    c = -mat.rest_density / (rho[i] * rho[i])
+    push = 2.0 * p[i] * gamma
+    hydro = xi * rho[i] * scale
+    a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
+    a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
+    a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
+    out[i, 0] = a0
+    out[i, 1] = a1
+    out[i, 2] = a2
+
+
+@two_targets(wall_force_of, trips=lambda x, v, rho, p, near, *rest: near.shape[0])
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_forces(
+    x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
+    offset, closest, mat, out
+):  # fmt: skip
+    """:func:`wall_force_of` for the particles ``near``."""
     for m in prange(near.shape[0]):
-        i = near[m]
-        x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
-        v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
-        psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
-        weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
-        t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
-        e0x = 0.0  # each axis' normal excess T0_n - T0_t
-        e0y = 0.0
-        e0z = 0.0
-        slip = 0.0  # sum of the faces' N (tabulated for h = 1) / d_i
-        for f in range(faces.shape[0]):
-            axis = int(faces[f, 0])
-            xa = x0 if axis == 0 else (x1 if axis == 1 else x2)
-            dist = faces[f, 2] * (xa - faces[f, 1])
-            if dist < 0.0 or dist >= h:
-                continue
-            if axis != 0 and (x0 < faces[f, 3] or x0 > faces[f, 6]):
-                continue
-            if axis != 1 and (x1 < faces[f, 4] or x1 > faces[f, 7]):
-                continue
-            if axis != 2 and (x2 < faces[f, 5] or x2 > faces[f, 8]):
-                continue
-            q = dist * inv_h
-            weight += _half(half, 0, q)
-            tangential0 = _half(half, 2, q)
-            t0 += tangential0
-            excess0 = _half(half, 1, q) - tangential0  # the normal is +-e_axis
-            if axis == 0:
-                e0x += excess0
-            elif axis == 1:
-                e0y += excess0
-            else:
-                e0z += excess0
-            slip += _half(half, 3, q) / max(dist - offset, closest)
-        scale = gamma * psi / weight if weight > 0.0 else 0.0
-        f0 = friction * scale * slip
-        a0 = f0 * v0
-        a1 = f0 * v1
-        a2 = f0 * v2
-        c = -mat.rest_density / (rho[i] * rho[i])
-        push = 2.0 * p[i] * gamma
-        hydro = xi * rho[i] * scale
-        a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
-        a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
-        a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
-        out[i, 0] = a0
-        out[i, 1] = a1
-        out[i, 2] = a2
+        wall_force_of(
+            m, x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi,
+            faces, half, offset, closest, mat, out
+        )  # fmt: skip

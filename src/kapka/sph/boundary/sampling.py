@@ -7,6 +7,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
+from ..targets import two_targets
 
 
 def _offsets_to_rows(dimension: int, diameter: float, h: float, rows, height: float):
@@ -117,23 +118,31 @@ def obstacle_corners(obstacles) -> np.ndarray:
     return corners
 
 
+@njit(cache=True, inline="always")
+def in_solids(i, x, lower, upper, obstacles, dimension):
+    """1 if point i lies outside the box [lower, upper] or inside one of ``obstacles``
+    (k, 2, 3: lower and upper corners), else 0."""
+    solid = 0
+    for a in range(dimension):
+        if x[i, a] < lower[a] or x[i, a] > upper[a]:
+            solid = 1
+    for k in range(obstacles.shape[0]):
+        inside = 1
+        for a in range(dimension):
+            if x[i, a] <= obstacles[k, 0, a] or x[i, a] >= obstacles[k, 1, a]:
+                inside = 0
+        solid = max(solid, inside)
+    return solid
+
+
+@two_targets(in_solids, counts=True)
 @njit(cache=True, parallel=True)
 def count_in_solids(x, lower, upper, obstacles, dimension):
-    """How many points (n, 3) lie outside the box [lower, upper] or inside one of
-    ``obstacles`` (k, 2, 3: lower and upper corners): fluid particles that crossed a wall."""
+    """How many points (n, 3) lie in a solid (:func:`in_solids`): fluid particles that
+    crossed a wall."""
     total = 0
     for i in prange(x.shape[0]):
-        solid = 0
-        for a in range(dimension):
-            if x[i, a] < lower[a] or x[i, a] > upper[a]:
-                solid = 1
-        for k in range(obstacles.shape[0]):
-            inside = 1
-            for a in range(dimension):
-                if x[i, a] <= obstacles[k, 0, a] or x[i, a] >= obstacles[k, 1, a]:
-                    inside = 0
-            solid = max(solid, inside)
-        total += solid
+        total += in_solids(i, x, lower, upper, obstacles, dimension)
     return total
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from ..fields import Field
 from ..forces import accelerations
 from ..material import Material
+from ..targets import empty
 
 
 class Solver:
@@ -127,5 +128,5 @@ class Solver:
         """A scratch array reused between steps (new when the particle count changes)."""
         values = self._buffers.get(name)
         if values is None or values.shape != shape:
-            values = self._buffers[name] = np.empty(shape, dtype)
+            values = self._buffers[name] = empty(shape, dtype, like=self.sim.x)
         return values

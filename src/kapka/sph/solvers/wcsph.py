@@ -27,6 +27,7 @@ from numba import njit, prange
 from ..density import density_at
 from ..material import Material
 from ..setting import setting
+from ..targets import two_targets
 from ..time_step import symplectic_euler
 from .base import Solver
 
@@ -68,13 +69,20 @@ def eos_energy(rho, mat) -> float:
     return mat.mass * float(e.sum())
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def density_and_pressure_of(i, x, nbr, count, wall_sum, wall_count, mat, rho, p):
+    """Summation density (fluid and wall) and EOS pressure of fluid particle i."""
+    density = density_at(i, x, nbr, count, wall_sum, wall_count, mat)
+    rho[i] = density
+    p[i] = pressure_from_density(density, mat)
+
+
+@two_targets(density_and_pressure_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_pressure(x, nbr, count, wall_sum, wall_count, mat, rho, p):
-    """Summation density (fluid and wall) and EOS pressure of every fluid particle."""
+    """Summation density and EOS pressure of every fluid particle."""
     for i in prange(x.shape[0]):
-        density = density_at(i, x, nbr, count, wall_sum, wall_count, mat)
-        rho[i] = density
-        p[i] = pressure_from_density(density, mat)
+        density_and_pressure_of(i, x, nbr, count, wall_sum, wall_count, mat, rho, p)
 
 
 def sound_speed(fluid) -> float:

@@ -1,0 +1,148 @@
+"""A simulation whose particles live on an NVIDIA GPU (``--device cuda``).
+
+The scene, the set-up, the solver and its step are the CPU's (:class:`~kapka.simulation.
+Simulation`); only the arrays differ. The particle arrays and the boundary's tables are
+device arrays, so every loop the solver calls runs as a CUDA kernel of the same body
+(kapka.sph.targets), the neighbour search is kapka.sph.gpu_grid's, and the two reductions a
+step needs (the largest speed and acceleration, the compression) are CUDA reductions. The
+state comes back to the host once per output frame, for the energy budget, the probes and
+the recorder.
+
+What runs on the GPU so far: the solvers of ``GPU_SOLVERS`` with the density-map walls of
+the container and its box obstacles. A scene with anything else is refused with one line
+before anything runs (:func:`gpu_problem`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+
+import numpy as np
+
+from .scene import Scene
+from .simulation import Simulation
+from .sph.targets import GpuUnavailable, cuda
+
+GPU_SOLVERS = ("wcsph",)
+PARTICLE_ARRAYS = ("x", "v", "a", "rho", "p", "ids")
+
+
+def gpu_problem(scene: Scene) -> str | None:
+    """Why ``scene`` cannot run on the GPU yet, or None."""
+    checks = (
+        (scene.simulation.solver in GPU_SOLVERS, f"simulation.solver = {scene.simulation.solver}"),
+        (scene.walls.method == "koschier2017", f"walls.method = {scene.walls.method}"),
+        (scene.container.mesh is None and not scene.solid_meshes, "mesh walls"),
+        (not scene.bodies, "rigid bodies"),
+        (not scene.inlets and not scene.outlets, "inlets and outlets"),
+        (not scene.container.periodic, "periodic axes"),
+        (scene.fluid.surface_tension == 0.0, "surface tension"),
+    )
+    for fine, what in checks:
+        if not fine:
+            supported = ", ".join(GPU_SOLVERS)
+            return (
+                f"--device cuda does not run {what} yet (the GPU runs {supported} with the "
+                "density-map walls of box containers and obstacles)"
+            )
+    return None
+
+
+class GpuSimulation(Simulation):
+    """:class:`~kapka.simulation.Simulation` on the GPU (module docstring)."""
+
+    def __init__(self, scene: Scene):
+        problem = gpu_problem(scene)
+        if problem:
+            raise GpuUnavailable(problem)
+        cu = cuda()
+        super().__init__(scene)
+        from .sph.gpu_grid import GpuNeighbourSearch
+
+        self.gpu_search = GpuNeighbourSearch(self.geometry, self.h)
+        for name in PARTICLE_ARRAYS:
+            setattr(self, name, cu.to_device(getattr(self, name)))
+        self._solids = tuple(_to_device(value) for value in self._solids)
+        for name, value in vars(self.boundary).items():
+            if name != "x":  # the boundary's own particles stay with the recorder
+                setattr(self.boundary, name, _to_device(value))
+        self._host: dict[str, np.ndarray] | None = None  # the state at self._host_step
+        self._host_step = -1
+
+    def find_neighbours(self) -> None:
+        """Sort the particles by cell on the GPU, dropping those that left the domain, and
+        list their neighbours (kapka.sph.gpu_grid)."""
+        cu = cuda()
+        self.stats.wall_crossings += self.particles_in_solids()
+        n = self.x.shape[0]
+        inside, order, start = self.gpu_search.sort(self.x)
+        if inside < n:
+            self.stats.particles_lost += n - inside
+            self._check_lost()
+        order = order[:inside]
+        from .sph.grid import gather_rows, gather_values
+
+        # as on the CPU: positions, velocities and ids follow the sort; the other arrays are
+        # computed anew every step and only keep the particles' number
+        x, v, ids = (cu.device_array_like(values[:inside]) for values in (self.x, self.v, self.ids))
+        gather_rows(self.x, order, x)
+        gather_rows(self.v, order, v)
+        gather_values(self.ids, order, ids)
+        self.x, self.v, self.ids = x, v, ids
+        if inside < n:
+            self.a = cu.device_array((inside, 3), np.float32)
+            self.rho, self.p = (cu.device_array(inside, np.float32) for _ in range(2))
+            self.release = np.zeros(inside)
+        self.nbr, self.count = self.gpu_search.neighbours(self.x, start, _queries(inside))
+        self.boundary.find_neighbours(self.x)
+
+    def compression(self) -> tuple[float, float]:
+        from .sph.gpu_reductions import compression
+
+        return compression(self.rho, self.material.rest_density)
+
+    def motion(self) -> tuple[float, float]:
+        from .sph.gpu_reductions import max_norms
+
+        return max_norms(self.v, self.a)
+
+    def check_energy(self) -> None:
+        with self.on_host():
+            super().check_energy()
+
+    def frame(self, index: int = 0):
+        with self.on_host():
+            return super().frame(index)
+
+    @contextlib.contextmanager
+    def on_host(self):
+        """The particle arrays as host arrays (copied once per step) while inside."""
+        if self._host_step != self.steps or self._host is None:
+            self._host = {name: getattr(self, name).copy_to_host() for name in PARTICLE_ARRAYS}
+            self._host_step = self.steps
+        on_device = {name: getattr(self, name) for name in PARTICLE_ARRAYS}
+        nbr, count = self.nbr, self.count
+        try:
+            for name, values in self._host.items():
+                setattr(self, name, values)
+            self.nbr, self.count = np.empty((0, 1), np.int32), np.zeros(0, np.int32)
+            yield
+        finally:
+            for name, values in on_device.items():
+                setattr(self, name, values)
+            self.nbr, self.count = nbr, count
+
+
+def _to_device(value):
+    """A NumPy array (or a tuple of them) as device arrays; anything else as it is."""
+    if isinstance(value, np.ndarray) and value.size:
+        return cuda().to_device(value)
+    if isinstance(value, tuple) and all(isinstance(v, np.ndarray) for v in value):
+        return tuple(_to_device(v) for v in value)
+    return value
+
+
+@functools.lru_cache(maxsize=4)
+def _queries(n: int):
+    return cuda().to_device(np.arange(n, dtype=np.int64))

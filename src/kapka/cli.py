@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a scene field, e.g. --set fluid.viscosity=0.5 (repeatable)",
     )
+    sim.add_argument(
+        "--device",
+        choices=("cpu", "cuda"),
+        help="compute on the CPU or on an NVIDIA GPU (cuda; sets simulation.device)",
+    )
     sim.add_argument("--force", action="store_true", help="overwrite an existing recording")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, only the summary")
     sim.add_argument(
@@ -308,12 +313,13 @@ def _new_run(args, console):
     """The scene, its simulation (from the scene's blocks or a recorded frame) and the
     recording to write, of ``kapka simulate SCENE [--from FILE --frame N]``."""
     from .recording import RecordingError
-    from .runner import branched
+    from .runner import branched, new_simulation
     from .scene import SceneError, load_scene
-    from .simulation import Simulation
+    from .sph.targets import GpuUnavailable
 
+    overrides = args.overrides + ([f"simulation.device={args.device}"] if args.device else [])
     try:
-        scene = load_scene(args.scene or "cube", args.overrides)
+        scene = load_scene(args.scene or "cube", overrides)
     except SceneError as exc:
         raise UserError(str(exc)) from None
     output = Path(args.output or "simulation.nk")
@@ -325,11 +331,11 @@ def _new_run(args, console):
         raise UserError(f"{output}: write the branch to another file than the one it starts from")
     if output.suffix != ".nk":
         console.print(f"[yellow]note:[/] {output} does not end in .nk")
-    if not args.branch_from:
-        return scene, Simulation(scene), output
     try:
+        if not args.branch_from:
+            return scene, new_simulation(scene), output
         sim = branched(scene, args.branch_from, args.frame)
-    except (RecordingError, SceneError) as exc:
+    except (RecordingError, SceneError, GpuUnavailable) as exc:
         raise UserError(str(exc)) from None
     console.print(f"Starting from {args.branch_from} at t = {sim.time:.4g} s.")
     return scene, sim, output
@@ -342,6 +348,7 @@ def _resumed_run(args, console):
     from .runner import resumed
     from .scene import SceneError
     from .scene.loading import parse_overrides
+    from .sph.targets import GpuUnavailable
 
     for flag, given in (("a scene", args.scene), ("-o", args.output), ("--from", args.branch_from)):
         if given:
@@ -360,8 +367,8 @@ def _resumed_run(args, console):
             if isinstance(value, bool) or not isinstance(value, int | float) or value <= 0:
                 raise UserError(f"--set simulation.duration={value}: must be a positive number")
             duration = float(value)
-        sim = resumed(args.resume, duration)
-    except (RecordingError, SceneError) as exc:
+        sim = resumed(args.resume, duration, args.device)
+    except (RecordingError, SceneError, GpuUnavailable) as exc:
         raise UserError(str(exc)) from None
     console.print(f"Resuming {args.resume} at t = {sim.time:.4g} s (frame {sim.next_frame - 1}).")
     return sim.scene, sim, Path(args.resume)

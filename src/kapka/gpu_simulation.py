@@ -56,19 +56,27 @@ class GpuSimulation(Simulation):
         problem = gpu_problem(scene)
         if problem:
             raise GpuUnavailable(problem)
-        cu = cuda()
+        cuda()  # GpuUnavailable before the set-up's work
         super().__init__(scene)
         from .sph.gpu_grid import GpuNeighbourSearch
 
         self.gpu_search = GpuNeighbourSearch(self.geometry, self.h)
-        for name in PARTICLE_ARRAYS:
-            setattr(self, name, cu.to_device(getattr(self, name)))
+        self._send()
         self._solids = tuple(_to_device(value) for value in self._solids)
         for name, value in vars(self.boundary).items():
             if name != "x":  # the boundary's own particles stay with the recorder
                 setattr(self.boundary, name, _to_device(value))
         self._host: dict[str, np.ndarray] | None = None  # the state at self._host_step
         self._host_step = -1
+
+    def _send(self) -> None:
+        """The particle arrays to the device."""
+        for name in PARTICLE_ARRAYS:
+            setattr(self, name, cuda().to_device(np.ascontiguousarray(getattr(self, name))))
+
+    def continue_from(self, frame, resume: bool) -> None:
+        super().continue_from(frame, resume)  # sets host arrays
+        self._send()
 
     def find_neighbours(self) -> None:
         """Sort the particles by cell on the GPU, dropping those that left the domain, and

@@ -18,6 +18,16 @@ from .scene import Scene, SceneError
 from .simulation import Frame, RunStats, Simulation
 
 
+def new_simulation(scene: Scene) -> Simulation:
+    """The simulation of ``scene`` on its ``simulation.device``: the CPU's, or the GPU's
+    (kapka.gpu_simulation; GpuUnavailable says why it cannot run there)."""
+    if scene.simulation.device == "cuda":
+        from .gpu_simulation import GpuSimulation
+
+        return GpuSimulation(scene)
+    return Simulation(scene)
+
+
 def simulate(
     scene: Scene,
     output: str | os.PathLike | None = None,
@@ -37,7 +47,7 @@ def simulate(
     (``should_stop`` returned true, or Ctrl-C), or "failed" with the blow-up message, which
     is then raised again as :class:`~kapka.simulation.SimulationBlowup`.
     """
-    sim = simulation or Simulation(scene)
+    sim = simulation or new_simulation(scene)
     writer = None
     if output is not None and sim.next_frame > 0:
         writer = RecordingWriter.append_to(output, scene, sim.next_frame, sim.boundary_x)
@@ -57,11 +67,13 @@ def simulate(
             writer.close(sim.stats)
 
 
-def resumed(path: str | os.PathLike, duration: float | None = None) -> Simulation:
+def resumed(
+    path: str | os.PathLike, duration: float | None = None, device: str | None = None
+) -> Simulation:
     """The simulation of the recording ``path`` (stopped, failed or killed) at its last
     intact frame, to go on as if it had not been interrupted (run it with
     ``simulate(sim.scene, path, simulation=sim)``); ``duration`` (s) extends or shortens
-    the recorded scene's."""
+    the recorded scene's, ``device`` changes where it runs (cpu or cuda)."""
     path = Path(path)
     with Recording.open(path) as rec:
         n = rec.frame_count
@@ -74,8 +86,10 @@ def resumed(path: str | os.PathLike, duration: float | None = None) -> Simulatio
             f"{path}: recorded by a kapka without the state a continuation needs; start a "
             f"new run from its last frame instead: kapka simulate SCENE --from {path}"
         )
-    if duration is not None:
-        simulation = dataclasses.replace(scene.simulation, duration=duration)
+    changes = {"duration": duration, "device": device}
+    changes = {key: value for key, value in changes.items() if value is not None}
+    if changes:
+        simulation = dataclasses.replace(scene.simulation, **changes)
         scene = dataclasses.replace(scene, simulation=simulation)
     end = scene.simulation.duration
     if frame.time >= end - 1e-9 * max(1.0, end):
@@ -84,7 +98,7 @@ def resumed(path: str | os.PathLike, duration: float | None = None) -> Simulatio
             f"simulation.duration = {end:g} s; give a longer one to go on "
             f"(--set simulation.duration=...)"
         )
-    sim = Simulation(scene)
+    sim = new_simulation(scene)
     sim.continue_from(frame, resume=True)
     return sim
 
@@ -119,7 +133,7 @@ def branched(scene: Scene, source: str | os.PathLike, index: int = -1) -> Simula
             f"{label}: simulation.duration = {end:g} s ends before frame {frame.index}'s "
             f"time {frame.time:g} s"
         )
-    sim = Simulation(scene)
+    sim = new_simulation(scene)
     sim.continue_from(frame, resume=False)
     outside = sim.particles_in_solids()
     if outside:

@@ -222,6 +222,12 @@ class Settings:
         "pressure solver: " + ", ".join(f"{name} ({s.title})" for name, s in SOLVERS.items()),
         choices=tuple(SOLVERS),
     )
+    device: str = setting(
+        "cpu",
+        "",
+        "where the particles are computed: cpu, or cuda (an NVIDIA GPU; pip install 'kapka[gpu]')",
+        choices=("cpu", "cuda"),
+    )
 
 
 @dataclass

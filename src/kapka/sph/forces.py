@@ -12,7 +12,8 @@ The pressure term is skipped (``with_pressure`` false) by the incompressible sol
 use this for their non-pressure forces.
 """
 
-import numpy as np
+import math
+
 from numba import njit, prange
 
 from .artificial_viscosity import monaghan1992_pair
@@ -46,7 +47,7 @@ def acceleration_of(i, x, v, rho, p, nbr, count, mat, with_pressure, wall, wall_
         j = nbr[i, k]
         d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        r = np.sqrt(r2)
+        r = math.sqrt(r2)
         g = kernel_grad_factor(r, inv_h, mat.sigma)
         s = -m_pressure * (pi_term + p[j] / (rho[j] * rho[j])) * g
         vdx = (vi0 - v[j, 0]) * d0 + (vi1 - v[j, 1]) * d1 + (vi2 - v[j, 2]) * d2

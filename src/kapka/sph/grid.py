@@ -19,6 +19,7 @@ cells wrap around; if the period is not a whole number of cells the last cell is
 the query reaches one cell further along that axis so that no neighbour across it is missed.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,7 +72,7 @@ class GridGeometry:
 
 @njit(cache=True, inline="always")
 def _cell_coord(value, origin, inv_cell):
-    return int(np.floor((value - origin) * inv_cell))
+    return int(math.floor((value - origin) * inv_cell))
 
 
 @njit(cache=True, inline="always")

@@ -20,9 +20,9 @@ def nearest_image(d0, d1, d2, mat):
     if not mat.periodic:
         return d0, d1, d2
     return (
-        d0 - mat.period_x * np.rint(d0 * mat.inverse_period_x),
-        d1 - mat.period_y * np.rint(d1 * mat.inverse_period_y),
-        d2 - mat.period_z * np.rint(d2 * mat.inverse_period_z),
+        d0 - mat.period_x * round(d0 * mat.inverse_period_x),
+        d1 - mat.period_y * round(d1 * mat.inverse_period_y),
+        d2 - mat.period_z * round(d2 * mat.inverse_period_z),
     )
 
 

@@ -1,0 +1,71 @@
+"""Compile every GPU kernel of a WCSPH run for an NVIDIA H100 (compute capability 9.0) without
+a GPU, through numba-cuda's NVVM: the loops a CPU step runs, with the argument types that step
+gave them (kapka.sph.targets), and the GPU-only kernels. Prints one line per kernel; run by
+tests/test_gpu.py outside the CUDA simulator."""
+
+import sys
+
+import numba
+from numba import types as nt
+from numba.cuda import compile_ptx
+
+import kapka
+from kapka.simulation import Simulation
+from kapka.sph import gpu_grid, gpu_reductions, grid, targets
+
+CC = (9, 0)
+
+
+def loops_of_a_step(overrides: dict) -> dict:
+    """The two-target loops one CPU step (and its checks) calls, with their argument types."""
+    seen = {}
+    call = targets.TwoTargets.__call__
+
+    def record(loop, *args):
+        seen.setdefault(loop.body.__name__, (loop, tuple(numba.typeof(a) for a in args)))
+        return call(loop, *args)
+
+    targets.TwoTargets.__call__ = record
+    try:
+        sim = Simulation(kapka.load_scene("cube", overrides))
+        sim.compute_initial_density()
+        sim.step()
+        sim.particles_in_solids()
+    finally:
+        targets.TwoTargets.__call__ = call
+    ids = nt.int32[::1]
+    order = nt.int64[::1]
+    seen["gather_value"] = (grid.gather_values, (ids, order, ids))
+    return seen
+
+
+def gpu_only() -> list:
+    i64, f32, f64, i32 = nt.int64[::1], nt.float32[::1], nt.float64[::1], nt.int32[::1]
+    vec = nt.float32[:, ::1]
+    return [
+        (gpu_grid.count_cells, (i64, nt.int64, i64)),
+        (gpu_grid.block_scan, (i64, i64)),
+        (gpu_grid.add_offsets, (i64, i64)),
+        (gpu_grid.scatter, (i64, nt.int64, i64, i64, i64)),
+        (gpu_grid.order_cells, (i64, i64)),
+        (gpu_grid.zero, (i64,)),
+        (gpu_grid._flags, (i32, i64)),
+        (gpu_grid._compact, (i32, i64, i64)),
+        (gpu_reductions._squares, (vec, vec, f64, f64, i32)),
+        (gpu_reductions._excess, (f32, nt.float64, f64)),
+    ]
+
+
+def main(overrides: dict) -> None:
+    for name, (loop, types) in loops_of_a_step(overrides).items():
+        code = targets.ptx(loop, types, CC)
+        print(f"{name} {len(code)}")
+    for kernel, types in gpu_only():
+        code, _ = compile_ptx(kernel.py_func, types, cc=CC)
+        print(f"{kernel.py_func.__name__} {len(code)}")
+
+
+if __name__ == "__main__":
+    import json
+
+    main(json.loads(sys.argv[1]))

@@ -1,0 +1,196 @@
+"""The GPU backend (--device cuda): the same answers as the CPU, one-line errors without a GPU.
+
+Without a GPU these run in numba-cuda's CUDA simulator (tests/conftest.py): the generated
+kernels, the GPU-only sort and reductions and the device-resident simulation run in Python
+threads, the per-particle bodies as their CPU code, so a simulated run must equal the CPU's
+exactly. On a machine with a GPU (NUMBA_ENABLE_CUDASIM=0) the same tests compare with the
+tolerance of float32 round-off growth stated in each. The bodies' compilation for the device
+is checked apart, through numba-cuda's NVVM (test_every_kernel_compiles_for_an_h100).
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import assert_one_line_error, kapka_cli
+
+import kapka
+from kapka.simulation import Simulation
+from kapka.sph.grid import GridGeometry, NeighbourSearch
+from kapka.sph.targets import simulated
+
+cuda = pytest.importorskip("numba.cuda")
+pytest.importorskip("numba_cuda")
+
+# a 48-particle block falling past a box obstacle in a small tank: few cells, so that the
+# simulator's threads finish in seconds
+TANK = {
+    "simulation.duration": 0.1,
+    "container.max": [0.24, 0.3, 0.2],
+    "fluid.particle_radius": 0.02,
+    "blocks.0.min": [0.04, 0.1, 0.04],
+    "blocks.0.count": [4, 4, 3],
+    "obstacles": [{"min": [0.14, 0.0, 0.0], "max": [0.24, 0.06, 0.2]}],
+}
+# exact in the simulator; on a GPU, FMA contraction and another summation order in the
+# reductions leave float32 round-off that grows over the steps
+TOLERANCE = 0.0 if simulated() else 1e-4
+
+
+def gpu_simulation(scene):
+    from kapka.gpu_simulation import GpuSimulation
+
+    return GpuSimulation(scene)
+
+
+def test_the_gpu_sort_lists_the_cpus_neighbours_in_the_cpus_order():
+    from kapka.sph.gpu_grid import GpuNeighbourSearch
+
+    rng = np.random.default_rng(1)
+    x = (rng.random((200, 3)) * [0.6, 0.6, 0.3]).astype(np.float32)
+    x[5] = [2.0, 2.0, 2.0]  # outside the domain: dropped by both
+    h = 0.08
+    domain = GridGeometry.covering([0, 0, 0], [0.6, 0.6, 0.3], h / 2, 3)
+    assert domain.cell_count > 1024  # two levels of the GPU's block scan
+    cpu = NeighbourSearch(domain, h)
+    inside, order, start = cpu.sort(x)
+    xs = np.ascontiguousarray(x[inside][order])
+    nbr, count = cpu.neighbours(xs, xs, start)
+
+    gpu = GpuNeighbourSearch(domain, h)
+    n, gpu_order, gpu_start = gpu.sort(cuda.to_device(x))
+    assert n == inside.sum() == 199
+    np.testing.assert_array_equal(gpu_order.copy_to_host()[:n], np.flatnonzero(inside)[order])
+    gpu_nbr, gpu_count = gpu.neighbours(cuda.to_device(xs), gpu_start, cuda.to_device(np.arange(n)))
+    gpu_count, gpu_nbr = gpu_count.copy_to_host(), gpu_nbr.copy_to_host()
+    np.testing.assert_array_equal(gpu_count, count)
+    for i in range(n):
+        np.testing.assert_array_equal(gpu_nbr[i, : count[i]], nbr[i, : count[i]])
+
+
+@pytest.mark.parametrize("n", [1, 5, 1024, 3000])
+def test_the_gpu_scan_and_compaction_match_numpy(n):
+    from kapka.sph.gpu_grid import exclusive_scan, flatnonzero
+
+    values = np.random.default_rng(n).integers(0, 3, n).astype(np.int64)
+    scanned = cuda.to_device(values)
+    exclusive_scan(scanned)
+    np.testing.assert_array_equal(scanned.copy_to_host(), np.cumsum(values) - values)
+    flags = (values == 2).astype(np.int32)
+    np.testing.assert_array_equal(
+        flatnonzero(cuda.to_device(flags)).copy_to_host(), np.flatnonzero(flags)
+    )
+
+
+def test_the_gpu_reductions_match_the_cpus_and_see_a_nan():
+    from kapka.sph.gpu_reductions import compression, max_norms
+    from kapka.sph.time_step import max_norms as cpu_max_norms
+
+    rng = np.random.default_rng(3)
+    v, a = (rng.normal(size=(500, 3)).astype(np.float32) for _ in range(2))
+    rho = (1000.0 + 20.0 * rng.normal(size=500)).astype(np.float32)
+    np.testing.assert_allclose(
+        max_norms(cuda.to_device(v), cuda.to_device(a)), cpu_max_norms(v, a), rtol=1e-6
+    )
+    excess = np.maximum(rho - 1000.0, 0.0)
+    np.testing.assert_allclose(
+        compression(cuda.to_device(rho), 1000.0), (excess.mean(), excess.max()), rtol=1e-6
+    )
+    v[7, 1] = np.nan
+    assert all(np.isnan(max_norms(cuda.to_device(v), cuda.to_device(a))))
+
+
+def test_a_gpu_run_follows_the_cpu_run_step_for_step():
+    scene = kapka.load_scene("cube", TANK)
+    cpu, gpu = Simulation(scene), gpu_simulation(scene)
+    for sim in (cpu, gpu):
+        sim.compute_initial_density()
+    for _ in range(4):
+        assert gpu.step() == pytest.approx(cpu.step(), rel=max(TOLERANCE, 1e-12))
+    a, b = cpu.frame(), gpu.frame()
+    np.testing.assert_array_equal(a.ids, b.ids)
+    diameter = 2 * scene.fluid.particle_radius
+    assert np.abs(a.position - b.position).max() <= TOLERANCE * diameter
+    assert np.abs(a.velocity - b.velocity).max() <= TOLERANCE * max(np.abs(a.velocity).max(), 1e-9)
+    assert np.abs(a.density - b.density).max() <= TOLERANCE * scene.fluid.rest_density
+    assert np.abs(a.velocity).max() > 0.01  # it moved: the comparison is not of a fluid at rest
+    assert gpu.stats.wall_crossings == cpu.stats.wall_crossings
+
+
+def test_kapka_simulate_device_cuda_records_the_cpus_frames(tmp_path):
+    short = TANK | {"simulation.duration": 0.002, "simulation.output_rate": 1000.0}
+    (tmp_path / "tank.toml").write_text(kapka.load_scene("cube", short).to_toml())
+    for device in ("cpu", "cuda"):
+        args = ("simulate", "tank.toml", "--device", device, "-o", f"{device}.nk", "--quiet")
+        result = kapka_cli(*args, cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+    with (
+        kapka.Recording.open(tmp_path / "cpu.nk") as a,
+        kapka.Recording.open(tmp_path / "cuda.nk") as b,
+    ):
+        assert a.frame_count == b.frame_count == 3
+        assert b.scene.simulation.device == "cuda"
+        for k in range(a.frame_count):
+            fa, fb = a.frame(k), b.frame(k)
+            assert np.abs(fa.position - fb.position).max() <= TOLERANCE * 0.04
+
+
+def test_a_scene_the_gpu_cannot_run_yet_is_refused_in_one_line(tmp_path):
+    result = kapka_cli(
+        "simulate",
+        "dam_break_2d",
+        "--device",
+        "cuda",
+        "--set",
+        "simulation.solver=dfsph",
+        cwd=tmp_path,
+    )
+    assert_one_line_error(result, "--device cuda does not run simulation.solver = dfsph")
+    assert not (tmp_path / "simulation.nk").exists()
+
+
+@pytest.mark.skipif(not simulated(), reason="this machine has a GPU")
+def test_without_a_gpu_device_cuda_is_a_one_line_error(tmp_path):
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
+    result = subprocess.run(
+        [sys.executable, "-m", "kapka", "simulate", "cube", "--device", "cuda"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=300,
+    )
+    if "numba-cuda" in result.stderr and "install" in result.stderr:
+        assert_one_line_error(result, "pip install 'kapka[gpu]'")
+    else:
+        assert_one_line_error(result, "--device cuda: no CUDA GPU found")
+    assert not (tmp_path / "simulation.nk").exists()
+
+
+def test_every_kernel_compiles_for_an_h100():
+    pytest.importorskip("nvidia.cuda_nvcc", reason="NVVM (numba-cuda[cu12]) is not installed")
+    script = Path(__file__).with_name("gpu_compile.py")
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
+    result = subprocess.run(
+        [sys.executable, str(script), json.dumps(TANK)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    compiled = dict(line.split() for line in result.stdout.splitlines())
+    for body in (
+        "acceleration_of",
+        "density_and_pressure_of",
+        "wall_force_of",
+        "neighbours_of",
+        "project_particle",
+        "block_scan",
+        "scatter",
+    ):
+        assert int(compiled[body]) > 1000, body  # PTX of a real kernel, not an empty one

@@ -194,3 +194,21 @@ def test_every_kernel_compiles_for_an_h100():
         "scatter",
     ):
         assert int(compiled[body]) > 1000, body  # PTX of a real kernel, not an empty one
+
+
+def test_the_gui_and_the_cli_refuse_the_same_scenes_for_the_gpu():
+    from kapka.gpu_simulation import gpu_refusal
+
+    assert gpu_refusal(kapka.load_scene("cube", TANK)) is None
+    for overrides, named in (
+        ({"simulation.solver": "iisph"}, "simulation.solver = iisph"),
+        ({"walls.method": "akinci2012"}, "walls.method = akinci2012"),
+        ({"fluid.surface_tension": 0.07}, "surface tension"),
+    ):
+        message = gpu_refusal(kapka.load_scene("cube", TANK | overrides))
+        assert message.startswith(f"--device cuda does not run {named} yet"), message
+    wcsph = {"simulation.solver": "wcsph"}
+    assert "rigid bodies" in gpu_refusal(kapka.load_scene("float", wcsph))
+    assert "inlets and outlets" in gpu_refusal(kapka.load_scene("pour", wcsph))
+    cylinder = [{"mesh": "cylinder", "scale": 0.05, "translate": [0.2, 0.1, 0.1]}]
+    assert "mesh walls" in gpu_refusal(kapka.load_scene("cube", TANK | {"obstacles": cylinder}))

@@ -28,24 +28,32 @@ def radius_for(particles: int) -> float:
     return 0.5 * (COLUMN_VOLUME / particles) ** (1 / 3)
 
 
-def measure_kapka(particles: int, steps: int, solver: str = "wcsph") -> dict:
-    """Median step time of ``solver`` and its phases for the dam break (in this process)."""
+def measure_kapka(particles: int, steps: int, solver: str = "wcsph", device: str = "cpu") -> dict:
+    """Median step time of ``solver`` and its phases for the dam break (in this process), on
+    ``device`` (cpu or cuda), and the wall time per simulated second of the timed steps."""
     import resource
 
+    from .runner import new_simulation
     from .scene import load_scene
-    from .simulation import PHASES, Simulation
+    from .simulation import PHASES
 
-    overrides = {"fluid.particle_radius": radius_for(particles), "simulation.solver": solver}
-    sim = Simulation(load_scene("dam_break", overrides))
+    overrides = {
+        "fluid.particle_radius": radius_for(particles),
+        "simulation.solver": solver,
+        "simulation.device": device,
+    }
+    sim = new_simulation(load_scene("dam_break", overrides))
     sim.compute_initial_density()
     for _ in range(WARMUP_STEPS):
         sim.step()
     step_times, phase_times = [], {p: [] for p in PHASES}
+    started, dts = sim.time, []
     for _ in range(steps):
         before = dict(sim.stats.phase_time)
         t0 = time.perf_counter()
         sim.step()
         step_times.append(time.perf_counter() - t0)
+        dts.append(sim.last_dt)
         for p in PHASES:
             phase_times[p].append(sim.stats.phase_time[p] - before[p])
     median = statistics.median(step_times)
@@ -55,6 +63,8 @@ def measure_kapka(particles: int, steps: int, solver: str = "wcsph") -> dict:
         "step_ms": 1e3 * median,
         "phases_ms": {p: 1e3 * statistics.median(v) for p, v in phase_times.items()},
         "particle_steps_per_s": sim.particle_count / median,
+        "wall_per_sim_s": sum(step_times) / (sim.time - started),
+        "dt_range": [min(dts), max(dts)],
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -133,6 +143,36 @@ def start_time(cache_dir: str) -> float:
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, env=env)
     return time.perf_counter() - t0
+
+
+def run_gpu_benchmark(sizes: list[int], steps: int) -> list[dict]:
+    """WCSPH on the GPU against the CPU, the same dam break in the same run (``kapka bench
+    --device cuda``): particle-steps per second and wall time per simulated second."""
+    import numba
+
+    from .gpu_simulation import GPU_SOLVERS
+
+    print(
+        f"kapka GPU benchmark: 3D dam break, {steps} timed steps after {WARMUP_STEPS} warm-up "
+        f"steps, median per step; CPU: Numba {numba.__version__}, "
+        f"{numba.config.NUMBA_NUM_THREADS} threads"
+    )
+    rows = []
+    for n in sizes:
+        for solver in GPU_SOLVERS:
+            row = {"target": n, "solver": solver}
+            for device in ("cuda", "cpu"):
+                k = row[device] = _child("measure_kapka", n, steps, solver, device)
+                print(
+                    f"  ~{n:,} {solver.upper():<6}{device:<5} {k['particles']:>10,} particles "
+                    f"{k['step_ms']:9.2f} ms/step  {k['particle_steps_per_s'] / 1e6:8.2f} M "
+                    f"particle-steps/s  {k['wall_per_sim_s']:8.1f} s per simulated second  "
+                    f"(dt {k['dt_range'][0]:.2e}-{k['dt_range'][1]:.2e} s)"
+                )
+            ratio = row["cpu"]["step_ms"] / row["cuda"]["step_ms"]
+            print(f"  ~{n:,} {solver.upper()}: the GPU is {ratio:.1f}x the CPU")
+            rows.append(row)
+    return rows
 
 
 def run_benchmark(

@@ -152,6 +152,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--steps", type=int, default=100, help="timed steps per size")
     bench.add_argument(
+        "--device",
+        choices=("cpu", "cuda"),
+        default="cpu",
+        help="cuda: the GPU's solvers against the CPU's, same scene, same run",
+    )
+    bench.add_argument(
         "--seconds",
         type=float,
         default=0.25,
@@ -747,10 +753,19 @@ def cmd_validate(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_benchmark
+    from .bench import run_benchmark, run_gpu_benchmark
 
     if min(args.particles) < 100 or args.steps < 1:
         raise UserError("--particles must be at least 100 and --steps at least 1")
+    if args.device == "cuda":
+        from .sph.targets import GpuUnavailable, cuda
+
+        try:
+            cuda()
+        except GpuUnavailable as exc:
+            raise UserError(str(exc)) from None
+        run_gpu_benchmark(args.particles, args.steps)
+        return 0
     if args.seconds < 0 or args.baseline_seconds < 0:
         raise UserError("--seconds and --baseline-seconds must be 0 (skip) or positive")
     if args.baseline_seconds > 0:

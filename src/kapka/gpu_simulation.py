@@ -49,14 +49,23 @@ def gpu_problem(scene: Scene) -> str | None:
     return None
 
 
+def gpu_refusal(scene: Scene) -> str | None:
+    """Why ``scene`` cannot run on this machine's GPU (no GPU, or a part it does not run
+    yet), or None."""
+    try:
+        cuda()
+    except GpuUnavailable as exc:
+        return str(exc)
+    return gpu_problem(scene)
+
+
 class GpuSimulation(Simulation):
     """:class:`~kapka.simulation.Simulation` on the GPU (module docstring)."""
 
     def __init__(self, scene: Scene):
-        problem = gpu_problem(scene)
+        problem = gpu_refusal(scene)
         if problem:
             raise GpuUnavailable(problem)
-        cuda()  # GpuUnavailable before the set-up's work
         super().__init__(scene)
         from .sph.gpu_grid import GpuNeighbourSearch
 

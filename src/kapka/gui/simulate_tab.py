@@ -14,6 +14,7 @@ import numpy as np
 import viser
 
 from ..files import atomic_output
+from ..gpu_simulation import gpu_refusal
 from ..recording import Recording, RecordingError
 from ..scene import Scene, SceneError, builtin_scenes, load_scene, schema
 from ..simulation import initial_fluid
@@ -121,6 +122,11 @@ class SimulateTab:
                 "Solver", solver.choices, initial_value=solver.default, hint=solver.doc
             )
             self.solver.on_update(lambda _: self._validate())
+            device = fields["simulation.device"]
+            self.device = gui.add_dropdown(
+                "Device", device.choices, initial_value=device.default, hint=device.doc
+            )
+            self.device.on_update(lambda _: self._validate())
             self.gravity = gui.add_checkbox("Gravity", True, hint="Gravity along -y on or off")
             self.gravity.on_update(lambda _: self._validate())
         with gui.add_folder("Edit scene", expand_by_default=False):
@@ -168,6 +174,7 @@ class SimulateTab:
                 handle.value = f"{float(_value(scene, key)):g}"
             self.gravity.value = scene.gravity_size > 0
             self.solver.value = scene.simulation.solver
+            self.device.value = scene.simulation.device
         finally:
             self._filling = False
         self._spacing_edited = False
@@ -209,6 +216,8 @@ class SimulateTab:
             items.append(f"{key}={value!r}")
         if self.scene is not None and self.solver.value != self.scene.simulation.solver:
             items.append(f"simulation.solver={self.solver.value}")
+        if self.scene is not None and self.device.value != self.scene.simulation.device:
+            items.append(f"simulation.device={self.device.value}")
         if not self.gravity.value:
             items.append("gravity=0.0")
         elif self.scene is not None and self.scene.gravity_size == 0:
@@ -228,6 +237,8 @@ class SimulateTab:
             scene = self.described()
         except SceneError as exc:
             message = str(exc)
+        if scene is not None and scene.simulation.device == "cuda":
+            message = gpu_refusal(scene) or ""
         busy = self.job is not None and self.job.running
         output = self.output.value.strip()
         if scene is not None and not message and not busy:

@@ -1,7 +1,7 @@
-"""Compile every GPU kernel of a WCSPH run for an NVIDIA H100 (compute capability 9.0) without
-a GPU, through numba-cuda's NVVM: the loops a CPU step runs, with the argument types that step
-gave them (kapka.sph.targets), and the GPU-only kernels. Prints one line per kernel; run by
-tests/test_gpu.py outside the CUDA simulator."""
+"""Compile every GPU kernel of each solver's run for an NVIDIA H100 (compute capability 9.0)
+without a GPU, through numba-cuda's NVVM: the loops a CPU step runs, with the argument types
+that step gave them (kapka.sph.targets), and the GPU-only kernels. Prints one line per kernel;
+run by tests/test_gpu.py outside the CUDA simulator."""
 
 import sys
 
@@ -17,25 +17,29 @@ CC = (9, 0)
 
 
 def loops_of_a_step(overrides: dict) -> dict:
-    """The two-target loops one CPU step (and its checks) calls, with their argument types."""
+    """The two-target loops one CPU step of each solver (and its checks) calls, with their
+    argument types."""
     seen = {}
     call = targets.TwoTargets.__call__
 
     def record(loop, *args):
-        seen.setdefault(loop.body.__name__, (loop, tuple(numba.typeof(a) for a in args)))
+        types = tuple(numba.typeof(a) for a in args)
+        seen.setdefault((loop.body.__name__, types), (loop, types))
         return call(loop, *args)
 
     targets.TwoTargets.__call__ = record
     try:
-        sim = Simulation(kapka.load_scene("cube", overrides))
-        sim.compute_initial_density()
-        sim.step()
-        sim.particles_in_solids()
+        for solver in ("wcsph", "dfsph", "iisph"):
+            sim = Simulation(kapka.load_scene("cube", overrides | {"simulation.solver": solver}))
+            sim.compute_initial_density()
+            sim.step()
+            sim.step()  # DFSPH's divergence solve and warm start from the second step on
+            sim.particles_in_solids()
     finally:
         targets.TwoTargets.__call__ = call
     ids = nt.int32[::1]
     order = nt.int64[::1]
-    seen["gather_value"] = (grid.gather_values, (ids, order, ids))
+    seen["gather_value", ()] = (grid.gather_values, (ids, order, ids))
     return seen
 
 
@@ -57,7 +61,7 @@ def gpu_only() -> list:
 
 
 def main(overrides: dict) -> None:
-    for name, (loop, types) in loops_of_a_step(overrides).items():
+    for (name, _), (loop, types) in loops_of_a_step(overrides).items():
         code = targets.ptx(loop, types, CC)
         print(f"{name} {len(code)}")
     for kernel, types in gpu_only():

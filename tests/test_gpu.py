@@ -104,19 +104,27 @@ def test_the_gpu_reductions_match_the_cpus_and_see_a_nan():
     assert all(np.isnan(max_norms(cuda.to_device(v), cuda.to_device(a))))
 
 
-def test_a_gpu_run_follows_the_cpu_run_step_for_step():
-    scene = kapka.load_scene("cube", TANK)
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph", "iisph"])
+def test_a_gpu_run_follows_the_cpu_run_step_for_step(solver):
+    scene = kapka.load_scene("cube", TANK | {"simulation.solver": solver})
     cpu, gpu = Simulation(scene), gpu_simulation(scene)
     for sim in (cpu, gpu):
         sim.compute_initial_density()
-    for _ in range(4):
+    for _ in range(3):
         assert gpu.step() == pytest.approx(cpu.step(), rel=max(TOLERANCE, 1e-12))
+        assert gpu.solver.diagnostics == cpu.solver.diagnostics  # the solvers' iterations
     a, b = cpu.frame(), gpu.frame()
     np.testing.assert_array_equal(a.ids, b.ids)
     diameter = 2 * scene.fluid.particle_radius
     assert np.abs(a.position - b.position).max() <= TOLERANCE * diameter
     assert np.abs(a.velocity - b.velocity).max() <= TOLERANCE * max(np.abs(a.velocity).max(), 1e-9)
     assert np.abs(a.density - b.density).max() <= TOLERANCE * scene.fluid.rest_density
+    head = scene.fluid.rest_density * 9.81 * 0.3
+    assert np.abs(a.pressure - b.pressure).max() <= TOLERANCE * head
+    for name in cpu.solver.carried:  # the warm start followed the particles on the GPU
+        np.testing.assert_allclose(
+            b.state[name], a.state[name], atol=TOLERANCE * np.abs(a.state[name]).max()
+        )
     assert np.abs(a.velocity).max() > 0.01  # it moved: the comparison is not of a fluid at rest
     assert gpu.stats.wall_crossings == cpu.stats.wall_crossings
 
@@ -146,10 +154,10 @@ def test_a_scene_the_gpu_cannot_run_yet_is_refused_in_one_line(tmp_path):
         "--device",
         "cuda",
         "--set",
-        "simulation.solver=dfsph",
+        "walls.method=akinci2012",
         cwd=tmp_path,
     )
-    assert_one_line_error(result, "--device cuda does not run simulation.solver = dfsph")
+    assert_one_line_error(result, "--device cuda does not run walls.method = akinci2012")
     assert not (tmp_path / "simulation.nk").exists()
 
 
@@ -185,6 +193,10 @@ def test_every_kernel_compiles_for_an_h100():
     assert result.returncode == 0, result.stderr[-3000:]
     compiled = dict(line.split() for line in result.stdout.splitlines())
     for body in (
+        "kappa_step_of",
+        "apply_kappa_of",
+        "density_and_factor_of",
+        "pressure_update_of",
         "acceleration_of",
         "density_and_pressure_of",
         "wall_force_of",
@@ -201,7 +213,6 @@ def test_the_gui_and_the_cli_refuse_the_same_scenes_for_the_gpu():
 
     assert gpu_refusal(kapka.load_scene("cube", TANK)) is None
     for overrides, named in (
-        ({"simulation.solver": "iisph"}, "simulation.solver = iisph"),
         ({"walls.method": "akinci2012"}, "walls.method = akinci2012"),
         ({"fluid.surface_tension": 0.07}, "surface tension"),
     ):

@@ -16,6 +16,7 @@ before anything runs (:func:`gpu_problem`).
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 
 import numpy as np
@@ -24,7 +25,7 @@ from .scene import Scene
 from .simulation import Simulation
 from .sph.targets import GpuUnavailable, cuda
 
-GPU_SOLVERS = ("wcsph",)
+GPU_SOLVERS = ("wcsph", "dfsph", "iisph")
 PARTICLE_ARRAYS = ("x", "v", "a", "rho", "p", "ids")
 
 
@@ -72,16 +73,44 @@ class GpuSimulation(Simulation):
         self.gpu_search = GpuNeighbourSearch(self.geometry, self.h)
         self._send()
         self._solids = tuple(_to_device(value) for value in self._solids)
+        self._host_boundary = copy.copy(self.boundary)  # for the set-up on the host
         for name, value in vars(self.boundary).items():
             if name != "x":  # the boundary's own particles stay with the recorder
                 setattr(self.boundary, name, _to_device(value))
         self._host: dict[str, np.ndarray] | None = None  # the state at self._host_step
         self._host_step = -1
+        self._setting_up = False
 
     def _send(self) -> None:
-        """The particle arrays to the device."""
+        """The particle arrays and the solver's per-particle arrays to the device."""
         for name in PARTICLE_ARRAYS:
-            setattr(self, name, cuda().to_device(np.ascontiguousarray(getattr(self, name))))
+            setattr(self, name, _to_device(np.ascontiguousarray(getattr(self, name))))
+        for name, value in vars(self.solver).items():
+            if isinstance(value, np.ndarray):
+                setattr(self.solver, name, _to_device(value))
+        self.solver._buffers.clear()
+
+    def _receive(self) -> None:
+        """The particle arrays and the solver's per-particle arrays to the host."""
+        for owner, names in ((self, PARTICLE_ARRAYS), (self.solver, list(vars(self.solver)))):
+            for name in names:
+                value = getattr(owner, name)
+                if hasattr(value, "copy_to_host"):
+                    setattr(owner, name, value.copy_to_host())
+        self.solver._buffers.clear()
+
+    def compute_initial_density(self) -> None:
+        """On the host, as the CPU does it (the incompressible solvers' hydrostatic start is
+        host code), then back to the device."""
+        self._receive()
+        on_device, self.boundary = self.boundary, self._host_boundary
+        self._setting_up = True
+        try:
+            super().compute_initial_density()
+        finally:
+            self.boundary = on_device
+            self._setting_up = False
+        self._send()
 
     def continue_from(self, frame, resume: bool) -> None:
         super().continue_from(frame, resume)  # sets host arrays
@@ -89,7 +118,9 @@ class GpuSimulation(Simulation):
 
     def find_neighbours(self) -> None:
         """Sort the particles by cell on the GPU, dropping those that left the domain, and
-        list their neighbours (kapka.sph.gpu_grid)."""
+        list their neighbours (kapka.sph.gpu_grid); on the host while setting up."""
+        if self._setting_up:
+            return super().find_neighbours()
         cu = cuda()
         self.stats.wall_crossings += self.particles_in_solids()
         n = self.x.shape[0]
@@ -107,6 +138,12 @@ class GpuSimulation(Simulation):
         gather_rows(self.v, order, v)
         gather_values(self.ids, order, ids)
         self.x, self.v, self.ids = x, v, ids
+        for name in self.solver.carried:  # the solver's warm start follows too
+            values = getattr(self.solver, name)
+            if values.shape[0] == n:
+                carried = cu.device_array(inside, values.dtype)
+                gather_values(values, order, carried)
+                setattr(self.solver, name, carried)
         if inside < n:
             self.a = cu.device_array((inside, 3), np.float32)
             self.rho, self.p = (cu.device_array(inside, np.float32) for _ in range(2))
@@ -134,21 +171,28 @@ class GpuSimulation(Simulation):
 
     @contextlib.contextmanager
     def on_host(self):
-        """The particle arrays as host arrays (copied once per step) while inside."""
+        """The particle arrays and the solver's carried ones as host arrays (copied once per
+        step) while inside; no neighbour lists."""
+        owners = [(self, name) for name in PARTICLE_ARRAYS]
+        owners += [(self.solver, name) for name in self.solver.carried]
         if self._host_step != self.steps or self._host is None:
-            self._host = {name: getattr(self, name).copy_to_host() for name in PARTICLE_ARRAYS}
+            self._host = {key: _to_host(getattr(*key)) for key in owners}
             self._host_step = self.steps
-        on_device = {name: getattr(self, name) for name in PARTICLE_ARRAYS}
+        on_device = {key: getattr(*key) for key in owners}
         nbr, count = self.nbr, self.count
         try:
-            for name, values in self._host.items():
-                setattr(self, name, values)
+            for (owner, name), values in self._host.items():
+                setattr(owner, name, values)
             self.nbr, self.count = np.empty((0, 1), np.int32), np.zeros(0, np.int32)
             yield
         finally:
-            for name, values in on_device.items():
-                setattr(self, name, values)
+            for (owner, name), values in on_device.items():
+                setattr(owner, name, values)
             self.nbr, self.count = nbr, count
+
+
+def _to_host(value):
+    return value.copy_to_host() if hasattr(value, "copy_to_host") else value
 
 
 def _to_device(value):

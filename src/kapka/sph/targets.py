@@ -8,8 +8,9 @@ iteration, which numba-cuda compiles for the device (its CUDA target compiles ``
 functions called from a kernel as device functions). So the kernel math, the pair terms and
 the boundary's integrals exist once.
 
-A loop that counts something (the particles a contact stopped) returns its body's sum on
-both targets; on the GPU the threads add their share with an atomic add.
+A loop that adds something up (the particles a contact stopped, a solver's error) returns
+its body's sum on both targets; on the GPU the threads add their share with an atomic add
+(in another order than the CPU's for a float sum: equal up to round-off).
 
 numba-cuda is an optional dependency (the ``gpu`` extra) imported only by a GPU run. Its CUDA
 simulator (``NUMBA_ENABLE_CUDASIM=1``) runs the generated kernels in Python threads, and there
@@ -72,6 +73,30 @@ def empty(shape, dtype, like):
     return np.empty(shape, dtype)
 
 
+def zeros(shape, dtype, like):
+    """A zero array on the target of the array ``like``."""
+    if on_device(like):
+        return cuda().to_device(np.zeros(shape, dtype))
+    return np.zeros(shape, dtype)
+
+
+def copy(values):
+    """A copy of ``values`` on its target."""
+    if on_device(values):
+        out = cuda().device_array_like(values)
+        out.copy_to_device(values)
+        return out
+    return values.copy()
+
+
+def assign(out, values) -> None:
+    """out[:] = values, both on the same target."""
+    if on_device(out):
+        out.copy_to_device(values)
+    else:
+        out[:] = values
+
+
 def flatnonzero(values):
     """Indices of the non-zero entries of a 1D array, in order, on its target."""
     if on_device(values):
@@ -84,11 +109,11 @@ def flatnonzero(values):
 class TwoTargets:
     """A CPU loop and the CUDA kernel of the same body (see the module docstring)."""
 
-    def __init__(self, cpu: Callable, body: Callable, trips: Callable, counts: bool):
+    def __init__(self, cpu: Callable, body: Callable, trips: Callable, total: str | None):
         self.cpu = cpu
         self.body = body
         self.trips = trips
-        self.counts = counts
+        self.total = total
         self.names = list(inspect.signature(body.py_func).parameters)[1:]
         functools.update_wrapper(self, cpu)
 
@@ -97,14 +122,14 @@ class TwoTargets:
             return self.cpu(*args)
         n = int(self.trips(*args))
         if n == 0:
-            return 0
+            return 0 if self.total else None
         cu = cuda()
-        total = cu.device_array(1, "int64") if self.counts else None
-        if total is not None:
-            total[:] = 0
+        total = None
+        if self.total is not None:
+            total = cu.to_device(np.zeros(1, self.total))
         blocks = (n + THREADS - 1) // THREADS
         self.kernel[blocks, THREADS](n, total if total is not None else 0, *args)
-        return int(total.copy_to_host()[0]) if total is not None else None
+        return total.copy_to_host()[0].item() if total is not None else None
 
     @functools.cached_property
     def kernel(self):
@@ -121,7 +146,7 @@ class TwoTargets:
         call = f"body(m, {names})"
         if simulated():  # the body is CPU code: hand it the host arrays (module docstring)
             call = f"body(m, {', '.join(f'host({a})' for a in self.names)})"
-        run = f"cuda.atomic.add(total, 0, {call})" if self.counts else call
+        run = f"cuda.atomic.add(total, 0, {call})" if self.total else call
         source = (
             f"def kernel(n, total, {names}):\n    m = cuda.grid(1)\n    if m < n:\n        {run}\n"
         )
@@ -137,13 +162,14 @@ def _host_array(value):
     return item._ary if item is not None else value
 
 
-def two_targets(body: Callable, trips: Callable | None = None, counts: bool = False):
+def two_targets(body: Callable, trips: Callable | None = None, total: str | None = None):
     """Decorator of a CPU loop over ``body``: ``trips(*args)`` is its trip count (the first
-    argument's length unless given); ``counts``: the loop returns the sum of body's results."""
+    argument's length unless given); ``total`` ("int64" or "float64"): the loop returns the
+    sum of body's results, of that type."""
     trips = trips or (lambda first, *rest: first.shape[0])
 
     def wrap(cpu: Callable) -> TwoTargets:
-        return TwoTargets(cpu, body, trips, counts)
+        return TwoTargets(cpu, body, trips, total)
 
     return wrap
 
@@ -160,7 +186,7 @@ def ptx(loop: TwoTargets, types: tuple, cc=(9, 0)) -> str:
     current = dispatcher.get_current_device
     dispatcher.get_current_device = lambda: _Device(cc)
     try:
-        total = nt.int64[::1] if loop.counts else nt.int64
+        total = getattr(nt, loop.total)[::1] if loop.total else nt.int64
         code, _ = compile_ptx(loop.source, (nt.int64, total, *types), cc=cc, fastmath=True)
     finally:
         dispatcher.get_current_device = current

@@ -431,7 +431,7 @@ def reach_of(i, x, lower, upper, h, count):
     return near
 
 
-@two_targets(reach_of, counts=True)
+@two_targets(reach_of, total="int64")
 @njit(cache=True, parallel=True)
 def within_reach(x, lower, upper, h, count):
     """:func:`reach_of` of every particle; returns how many have a solid within reach."""
@@ -477,7 +477,7 @@ def project_particle(i, x, v, lower, upper, obstacles, dimension, margin):
     return hit
 
 
-@two_targets(project_particle, counts=True)
+@two_targets(project_particle, total="int64")
 @njit(cache=True, parallel=True)
 def project_out(x, v, lower, upper, obstacles, dimension, margin):
     """:func:`project_particle` for every particle; returns how many it moved."""

@@ -135,7 +135,7 @@ def in_solids(i, x, lower, upper, obstacles, dimension):
     return solid
 
 
-@two_targets(in_solids, counts=True)
+@two_targets(in_solids, total="int64")
 @njit(cache=True, parallel=True)
 def count_in_solids(x, lower, upper, obstacles, dimension):
     """How many points (n, 3) lie in a solid (:func:`in_solids`): fluid particles that

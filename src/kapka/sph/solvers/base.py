@@ -25,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..array_ops import zero_values
 from ..fields import Field
 from ..forces import accelerations
 from ..material import Material
@@ -102,7 +103,7 @@ class Solver:
         pressure = sim.p
         if not with_pressure:
             pressure = self.buffer("no_pressure", sim.p.shape, sim.p.dtype)
-            pressure[:] = 0.0
+            zero_values(pressure)
         sim.boundary.forces(sim.x, sim.v, sim.rho, pressure, mat, wall)
         tension = self.buffer("tension", (sim.particle_count if sim.tension else 0, 3))
         if sim.tension:

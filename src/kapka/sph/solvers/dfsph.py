@@ -54,10 +54,19 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from ..array_ops import (
+    add_scaled,
+    add_scaled_values,
+    any_positive,
+    scale,
+    scaled_sum,
+    zero_where_below,
+)
 from ..fields import Field
 from ..hydrostatic import SURFACE
 from ..material import Material
 from ..setting import setting
+from ..targets import assign, copy, two_targets
 from .incompressible import IncompressibleSolver
 from .pressure_terms import apply_kappa, divergence_at
 
@@ -99,28 +108,41 @@ class DFSPHSettings:
     )
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def kappa_step_of(
+    i, v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha, kappa_total,
+    kappa_step
+):  # fmt: skip
+    """One pass of a solver iteration for particle i: its source (the predicted compression
+    rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
+    rate D(rho/rho0)/Dt for the divergence solver, zero for a particle with fewer than
+    ``fewest`` neighbours), whose positive part it returns, and the change kappa_step of a
+    relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2 (or / dt),
+    kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
+    scale = 1.0 / (dt * dt) if density else 1.0 / dt
+    rate = divergence_at(i, v, x, nbr, count, mat, wall_grad)
+    if density:
+        source = rho_ratio[i] - 1.0 + dt * rate
+    else:
+        source = rate if count[i] >= fewest else 0.0
+    new = max(kappa_total[i] + RELAXATION * source * alpha[i] * scale, 0.0)
+    kappa_step[i] = new - kappa_total[i]
+    return max(source, 0.0)
+
+
+@two_targets(kappa_step_of, total="float64")
 @njit(cache=True, parallel=True, fastmath=True)
 def error_and_kappa_step(
     v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha, kappa_total,
     kappa_step
 ):  # fmt: skip
-    """One pass of a solver iteration: the source of every particle (the predicted compression
-    rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
-    rate D(rho/rho0)/Dt for the divergence solver, zero for a particle with fewer than
-    ``fewest`` neighbours), the sum of its positive parts (returned), and the change
-    kappa_step of a relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2
-    (or / dt), kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
-    scale = 1.0 / (dt * dt) if density else 1.0 / dt
+    """:func:`kappa_step_of` every particle; returns the sum of the sources' positive parts."""
     error = 0.0
     for i in prange(v.shape[0]):
-        rate = divergence_at(i, v, x, nbr, count, mat, wall_grad)
-        if density:
-            source = rho_ratio[i] - 1.0 + dt * rate
-        else:
-            source = rate if count[i] >= fewest else 0.0
-        error += max(source, 0.0)
-        new = max(kappa_total[i] + RELAXATION * source * alpha[i] * scale, 0.0)
-        kappa_step[i] = new - kappa_total[i]
+        error += kappa_step_of(
+            i, v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha,
+            kappa_total, kappa_step
+        )  # fmt: skip
     return error
 
 
@@ -187,25 +209,25 @@ class DFSPH(IncompressibleSolver):
         if self._dt_limit is not None:
             dt = min(dt, self._dt_limit)
         max_step = sim.scene.simulation.max_time_step
-        v_start, kappa_start = sim.v.copy(), self.kappa_density.copy()
+        v_start, kappa_start = copy(sim.v), copy(self.kappa_density)
         solved_at = self.solved_at[True]
         while True:
-            sim.v += dt * sim.a
+            add_scaled(sim.v, sim.a, dt)
             density_iterations = self.solve_density(sim.v, dt)
             converged = self.density_error <= REJECTED_ERROR * s.max_error
             if converged or dt < SMALLEST_STEP * max_step:
                 break
-            sim.v[:] = v_start
-            self.kappa_density[:] = kappa_start
+            assign(sim.v, v_start)
+            assign(self.kappa_density, kappa_start)
             self.solved_at[True] = solved_at
             dt *= 0.5
         if not converged or self._dt_limit is not None:
             limit = GROWTH * dt
             grown = converged and limit > max_step
             self._dt_limit = None if grown else limit
-        sim.p[:] = mat.rest_density * (self.kappa_density + self.kappa_divergence)
+        scaled_sum(sim.p, self.kappa_density, self.kappa_divergence, mat.rest_density)
         t = sim.phase("pressure solve", t)
-        sim.x += dt * sim.v
+        add_scaled(sim.x, sim.v, dt)
         sim.phase("integrate", t)
         self.diagnostics["iterations"] = density_iterations
         self.diagnostics["divergence_iterations"] = divergence_iterations
@@ -231,14 +253,14 @@ class DFSPH(IncompressibleSolver):
         # and 9).
         fewest = 0 if density else int(np.ceil(self.full_neighbourhood / 2))
         if not density:
-            kappa_total[sim.count < fewest] = 0.0
-        kappa_total[self.rho_ratio < SURFACE] = 0.0  # no pressure carried at the surface
+            zero_where_below(kappa_total, sim.count, fewest)
+        zero_where_below(kappa_total, self.rho_ratio, SURFACE)  # no pressure at the surface
         if self.solved_at[density] > 0.0:  # kappa for this step's length (module docstring)
-            kappa_total *= (self.solved_at[density] / dt) ** (2 if density else 1)
+            scale(kappa_total, (self.solved_at[density] / dt) ** (2 if density else 1))
         if density:
-            kappa_total *= self.settings.warm_start
+            scale(kappa_total, self.settings.warm_start)
         self.solved_at[density] = dt
-        if kappa_total.any():  # warm start with the last step's pressure
+        if any_positive(kappa_total):  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)
         step = self.buffer("kappa_step", (n,), np.float32)
         s = self.settings
@@ -254,7 +276,7 @@ class DFSPH(IncompressibleSolver):
             ):
                 break
             apply_kappa(v, *args, step, dt)
-            kappa_total += step
+            add_scaled_values(kappa_total, step, 1.0)
             iterations += 1
         if density:
             self.density_error = error

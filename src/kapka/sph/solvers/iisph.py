@@ -41,9 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from ..array_ops import add_scaled, affine_sum, positive_mean, scale, zero_rows
 from ..fields import Field
 from ..material import Material
 from ..setting import setting
+from ..targets import assign, two_targets
 from .incompressible import IncompressibleSolver
 from .pressure_terms import apply_kappa, velocity_divergence
 
@@ -66,24 +68,38 @@ class IISPHSettings:
     max_iterations: int = setting(100, "", "pressure solver iterations at most per step", low=2)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def pressure_update(p, compression, rho_ratio, alpha, scale, rest_density):
+@njit(cache=True, fastmath=True, inline="always")
+def pressure_update_of(i, p, compression, rho_ratio, alpha, scale, rest_density):
     """p_i <- max(p_i + omega e_i rho_i^2 alpha_i / (rho0 dt^2), 0) with e_i the predicted
     compression rho_i/rho0 - 1 after the current pressure: the relaxed Jacobi step
     p_i + omega (s_i - (A p)_i) / a_ii of the module docstring (scale = 1 / dt^2)."""
-    for i in prange(p.shape[0]):
-        rho = rho_ratio[i] * rest_density
-        step = RELAXATION * compression[i] * rho * rho * alpha[i] * scale / rest_density
-        p[i] = max(p[i] + step, 0.0)
+    rho = rho_ratio[i] * rest_density
+    step = RELAXATION * compression[i] * rho * rho * alpha[i] * scale / rest_density
+    p[i] = max(p[i] + step, 0.0)
 
 
+@two_targets(pressure_update_of)
 @njit(cache=True, parallel=True, fastmath=True)
-def pressure_over_density_squared(p, rho_ratio, rest_density, out):
+def pressure_update(p, compression, rho_ratio, alpha, scale, rest_density):
+    """:func:`pressure_update_of` every particle."""
+    for i in prange(p.shape[0]):
+        pressure_update_of(i, p, compression, rho_ratio, alpha, scale, rest_density)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def kappa_of_pressure(i, p, rho_ratio, rest_density, out):
     """out_i = rho0 p_i / rho_i^2: the kappa of kapka.sph.solvers.pressure_terms.apply_kappa
     whose gradient is the pressure acceleration."""
+    rho = rho_ratio[i] * rest_density
+    out[i] = rest_density * p[i] / (rho * rho)
+
+
+@two_targets(kappa_of_pressure)
+@njit(cache=True, parallel=True, fastmath=True)
+def pressure_over_density_squared(p, rho_ratio, rest_density, out):
+    """:func:`kappa_of_pressure` every particle."""
     for i in prange(p.shape[0]):
-        rho = rho_ratio[i] * rest_density
-        out[i] = rest_density * p[i] / (rho * rho)
+        kappa_of_pressure(i, p, rho_ratio, rest_density, out)
 
 
 class IISPH(IncompressibleSolver):
@@ -112,12 +128,12 @@ class IISPH(IncompressibleSolver):
         self.accelerations(mat, with_pressure=False)  # the non-pressure forces
         t = sim.phase("forces", t)
         dt = sim.time_step(0.0, max_dt)
-        sim.v += dt * sim.a
+        add_scaled(sim.v, sim.a, dt)
         iterations, pressure_acceleration = self._solve(dt, mat)
-        sim.v += dt * pressure_acceleration
-        sim.p[:] = self.pressure
+        add_scaled(sim.v, pressure_acceleration, dt)
+        assign(sim.p, self.pressure)
         t = sim.phase("pressure solve", t)
-        sim.x += dt * sim.v
+        add_scaled(sim.x, sim.v, dt)
         sim.phase("integrate", t)
         self.diagnostics["iterations"] = iterations
         return dt
@@ -128,19 +144,22 @@ class IISPH(IncompressibleSolver):
         n, rho_ratio, args = sim.particle_count, self.rho_ratio, self.pair_terms
         divergence = self.buffer("divergence", (n,), np.float32)
         velocity_divergence(sim.v, *args, divergence)
-        advected = rho_ratio - 1.0 + dt * divergence  # rho*/rho0 - 1 without pressure
+        advected = self.buffer("advected", (n,))  # rho*/rho0 - 1 without pressure
+        affine_sum(advected, rho_ratio, divergence, dt, -1.0)
+        compression = self.buffer("compression", (n,))
         p = self.pressure
-        p *= WARM_START
+        scale(p, WARM_START)
         kappa = self.buffer("kappa", (n,), np.float32)
         acceleration = self.buffer("pressure_acceleration", (n, 3), np.float32)
         iterations = 0
         while True:
             pressure_over_density_squared(p, rho_ratio, mat.rest_density, kappa)
-            acceleration[:] = 0.0
+            zero_rows(acceleration)
             apply_kappa(acceleration, *args, kappa, 1.0)  # a^p = -(gradient of kappa)
             velocity_divergence(acceleration, *args, divergence)
-            compression = advected + dt * dt * divergence  # rho/rho0 - 1 with this pressure
-            error = float(np.maximum(compression, 0.0).mean()) if n else 0.0
+            # rho/rho0 - 1 with this pressure
+            affine_sum(compression, advected, divergence, dt * dt, 0.0)
+            error = positive_mean(compression) if n else 0.0
             if (error <= s.max_error and iterations >= MIN_ITERATIONS) or (
                 iterations >= s.max_iterations
             ):

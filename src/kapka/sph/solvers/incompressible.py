@@ -9,9 +9,11 @@ import math
 
 import numpy as np
 
+from ..array_ops import scaled
 from ..density import summation_density
 from ..hydrostatic import hydrostatic_pressure
 from ..material import Material
+from ..targets import empty, zeros
 from .base import Solver
 from .pressure_terms import density_and_factor
 
@@ -75,12 +77,12 @@ class IncompressibleSolver(Solver):
         sim = self.sim
         n = sim.particle_count
         if self.rho_ratio.shape[0] != n:
-            self.rho_ratio = np.empty(n, np.float32)
-            self.alpha = np.empty(n, np.float32)
-            self.wall_grad = np.empty((n, 3), np.float32)
+            self.rho_ratio = empty(n, np.float32, like=sim.x)
+            self.alpha = empty(n, np.float32, like=sim.x)
+            self.wall_grad = empty((n, 3), np.float32, like=sim.x)
         for name in self.carried:
             if getattr(self, name).shape[0] != n:
-                setattr(self, name, np.zeros(n, np.float32))
+                setattr(self, name, zeros(n, np.float32, like=sim.x))
         wall_sum = self.buffer("wall_sum", (n,))
         wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
         sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
@@ -96,7 +98,7 @@ class IncompressibleSolver(Solver):
             self.alpha,
             self.wall_grad,
         )
-        sim.rho[:] = self.rho_ratio * sim.material.rest_density
+        scaled(sim.rho, self.rho_ratio, sim.material.rest_density)
 
     @property
     def pair_terms(self) -> tuple:

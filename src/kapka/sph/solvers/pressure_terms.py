@@ -28,18 +28,20 @@ from memory every iteration. Measured on SPlisHSPlasH's 100k dam break (2 cores)
 divergence sum took 4.8 ms recomputing against 6.1 ms reading stored gradients.
 """
 
-import numpy as np
+import math
+
 from numba import njit, prange
 
 from ..kernels import kernel_grad_factor, kernel_w
 from ..periodic import nearest_image
+from ..targets import two_targets
 
 MIRROR = 2.0  # the wall's share of the pressure terms: i and its mirror image (module docstring)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
+@njit(cache=True, fastmath=True, inline="always")
+def density_and_factor_of(
+    i, x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
 ):  # fmt: skip
     """In one pass over the neighbours: rho_i / rho0 by summation, the wall's gradient w_i = 2
     sum_b V_b grad W_ib of the pressure terms (wall_grad[i], from ``wall_grad_sum``; the
@@ -47,40 +49,52 @@ def density_and_factor(
     alpha_i = 1 / (|sum_j V_j grad W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier
     2017, Eq. 12, the wall in the first sum only): i's density response to its own kappa."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    ratio = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    squares = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        ratio += volume * kernel_w(r, inv_h, sigma)
+        g = volume * kernel_grad_factor(r, inv_h, sigma)
+        g0 += g * d0
+        g1 += g * d1
+        g2 += g * d2
+        squares += g * g * (d0 * d0 + d1 * d1 + d2 * d2)
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    if wall_count[i] > 0:
+        w0 = MIRROR * wall_grad_sum[i, 0]
+        w1 = MIRROR * wall_grad_sum[i, 1]
+        w2 = MIRROR * wall_grad_sum[i, 2]
+        ratio += wall_sum[i]
+    wall_grad[i, 0] = w0
+    wall_grad[i, 1] = w1
+    wall_grad[i, 2] = w2
+    rho_ratio[i] = ratio
+    g0 += w0
+    g1 += w1
+    g2 += w2
+    denominator = g0 * g0 + g1 * g1 + g2 * g2 + squares
+    alpha[i] = 1.0 / denominator if denominator > 1e-9 else 0.0
+
+
+@two_targets(density_and_factor_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def density_and_factor(
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
+):  # fmt: skip
+    """:func:`density_and_factor_of` every particle."""
     for i in prange(x.shape[0]):
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        ratio = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        squares = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
-            r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            ratio += volume * kernel_w(r, inv_h, sigma)
-            g = volume * kernel_grad_factor(r, inv_h, sigma)
-            g0 += g * d0
-            g1 += g * d1
-            g2 += g * d2
-            squares += g * g * (d0 * d0 + d1 * d1 + d2 * d2)
-        w0 = 0.0
-        w1 = 0.0
-        w2 = 0.0
-        if wall_count[i] > 0:
-            w0 = MIRROR * wall_grad_sum[i, 0]
-            w1 = MIRROR * wall_grad_sum[i, 1]
-            w2 = MIRROR * wall_grad_sum[i, 2]
-            ratio += wall_sum[i]
-        wall_grad[i, 0] = w0
-        wall_grad[i, 1] = w1
-        wall_grad[i, 2] = w2
-        rho_ratio[i] = ratio
-        g0 += w0
-        g1 += w1
-        g2 += w2
-        denominator = g0 * g0 + g1 * g1 + g2 * g2 + squares
-        alpha[i] = 1.0 / denominator if denominator > 1e-9 else 0.0
+        density_and_factor_of(
+            i, x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha,
+            wall_grad
+        )  # fmt: skip
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -94,36 +108,49 @@ def divergence_at(i, v, x, nbr, count, mat, wall_grad):
     for k in range(count[i]):
         j = nbr[i, k]
         d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
-        g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        g = volume * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
         total += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
     return total
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def divergence_into(i, v, x, nbr, count, mat, wall_grad, out):
+    out[i] = divergence_at(i, v, x, nbr, count, mat, wall_grad)
+
+
+@two_targets(divergence_into)
 @njit(cache=True, parallel=True, fastmath=True)
 def velocity_divergence(v, x, nbr, count, mat, wall_grad, out):
     """out_i = D(rho_i/rho0)/Dt of every particle (:func:`divergence_at`)."""
     for i in prange(v.shape[0]):
-        out[i] = divergence_at(i, v, x, nbr, count, mat, wall_grad)
+        divergence_into(i, v, x, nbr, count, mat, wall_grad, out)
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt):
+    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i w_i) of particle i."""
+    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    ki = kappa[i]
+    a0 = ki * wall_grad[i, 0]
+    a1 = ki * wall_grad[i, 1]
+    a2 = ki * wall_grad[i, 2]
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
+        g = volume * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        s = (ki + kappa[j]) * g
+        a0 += s * d0
+        a1 += s * d1
+        a2 += s * d2
+    v[i, 0] -= dt * a0
+    v[i, 1] -= dt * a1
+    v[i, 2] -= dt * a2
+
+
+@two_targets(apply_kappa_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def apply_kappa(v, x, nbr, count, mat, wall_grad, kappa, dt):
-    """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i w_i)."""
-    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
+    """:func:`apply_kappa_of` every particle (it reads x and kappa only: no race on v)."""
     for i in prange(v.shape[0]):
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        ki = kappa[i]
-        a0 = ki * wall_grad[i, 0]
-        a1 = ki * wall_grad[i, 1]
-        a2 = ki * wall_grad[i, 2]
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
-            g = volume * kernel_grad_factor(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
-            s = (ki + kappa[j]) * g
-            a0 += s * d0
-            a1 += s * d1
-            a2 += s * d2
-        v[i, 0] -= dt * a0
-        v[i, 1] -= dt * a1
-        v[i, 2] -= dt * a2
+        apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt)

@@ -36,9 +36,12 @@ TANK = {
     "blocks.0.count": [4, 4, 3],
     "obstacles": [{"min": [0.14, 0.0, 0.0], "max": [0.24, 0.06, 0.2]}],
 }
-# exact in the simulator; on a GPU, FMA contraction and another summation order in the
-# reductions leave float32 round-off that grows over the steps
+# exact in the simulator for WCSPH; on a GPU, FMA contraction and another summation order in
+# the reductions leave float32 round-off that grows over the steps. The incompressible
+# solvers' array updates between kernels are NumPy's on the host and float64 loops on the
+# device (kapka.sph.array_ops), which round differently even in the simulator.
 TOLERANCE = 0.0 if simulated() else 1e-4
+ROUND_OFF = 1e-5 if simulated() else 1e-4
 
 
 def gpu_simulation(scene):
@@ -107,24 +110,26 @@ def test_the_gpu_reductions_match_the_cpus_and_see_a_nan():
 @pytest.mark.parametrize("solver", ["wcsph", "dfsph", "iisph"])
 def test_a_gpu_run_follows_the_cpu_run_step_for_step(solver):
     scene = kapka.load_scene("cube", TANK | {"simulation.solver": solver})
+    tolerance = TOLERANCE if solver == "wcsph" else ROUND_OFF
     cpu, gpu = Simulation(scene), gpu_simulation(scene)
     for sim in (cpu, gpu):
         sim.compute_initial_density()
     for _ in range(3):
-        assert gpu.step() == pytest.approx(cpu.step(), rel=max(TOLERANCE, 1e-12))
+        assert gpu.step() == pytest.approx(cpu.step(), rel=max(tolerance, 1e-12))
         assert gpu.solver.diagnostics == cpu.solver.diagnostics  # the solvers' iterations
     a, b = cpu.frame(), gpu.frame()
     np.testing.assert_array_equal(a.ids, b.ids)
     diameter = 2 * scene.fluid.particle_radius
-    assert np.abs(a.position - b.position).max() <= TOLERANCE * diameter
-    assert np.abs(a.velocity - b.velocity).max() <= TOLERANCE * max(np.abs(a.velocity).max(), 1e-9)
-    assert np.abs(a.density - b.density).max() <= TOLERANCE * scene.fluid.rest_density
+    assert np.abs(a.position - b.position).max() <= tolerance * diameter
+    assert np.abs(a.velocity - b.velocity).max() <= tolerance * max(np.abs(a.velocity).max(), 1e-9)
+    assert np.abs(a.density - b.density).max() <= tolerance * scene.fluid.rest_density
     head = scene.fluid.rest_density * 9.81 * 0.3
-    assert np.abs(a.pressure - b.pressure).max() <= TOLERANCE * head
-    for name in cpu.solver.carried:  # the warm start followed the particles on the GPU
-        np.testing.assert_allclose(
-            b.state[name], a.state[name], atol=TOLERANCE * np.abs(a.state[name]).max()
-        )
+    assert np.abs(a.pressure - b.pressure).max() <= tolerance * head
+    # the warm start followed the particles on the GPU; an iterative solve's result, it
+    # agrees to within the solver's tolerance (here 1e-3 of its largest value), not round-off
+    for name in cpu.solver.carried:
+        largest = np.abs(a.state[name]).max()
+        np.testing.assert_allclose(b.state[name], a.state[name], atol=1e-3 * largest)
     assert np.abs(a.velocity).max() > 0.01  # it moved: the comparison is not of a fluid at rest
     assert gpu.stats.wall_crossings == cpu.stats.wall_crossings
 

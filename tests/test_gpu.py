@@ -167,10 +167,11 @@ def test_a_scene_the_gpu_cannot_run_yet_is_refused_in_one_line(tmp_path):
 
 
 @pytest.mark.skipif(not simulated(), reason="this machine has a GPU")
-def test_without_a_gpu_device_cuda_is_a_one_line_error(tmp_path):
+@pytest.mark.parametrize("command", [["simulate", "cube"], ["validate", "--quick"], ["bench"]])
+def test_without_a_gpu_device_cuda_is_a_one_line_error(tmp_path, command):
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="0")
     result = subprocess.run(
-        [sys.executable, "-m", "kapka", "simulate", "cube", "--device", "cuda"],
+        [sys.executable, "-m", "kapka", *command, "--device", "cuda"],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -181,7 +182,7 @@ def test_without_a_gpu_device_cuda_is_a_one_line_error(tmp_path):
         assert_one_line_error(result, "pip install 'kapka[gpu]'")
     else:
         assert_one_line_error(result, "--device cuda: no CUDA GPU found")
-    assert not (tmp_path / "simulation.nk").exists()
+    assert not any(tmp_path.iterdir())  # no recording, no report
 
 
 def test_every_kernel_compiles_for_an_h100():

@@ -7,6 +7,7 @@ Every user error ends as one line on stderr and a non-zero exit code, never a tr
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import signal
 import sys
@@ -132,6 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     validate = sub.add_parser("validate", help="run the validation cases and write a report")
     validate.add_argument("--quick", action="store_true", help="coarse cases, a few minutes")
+    validate.add_argument(
+        "--device", choices=("cpu", "cuda"), default="cpu", help="run the cases on the GPU (cuda)"
+    )
     validate.add_argument(
         "-o", "--output", default="report", help="report folder (default report/)"
     )
@@ -744,8 +748,16 @@ def cmd_validate(args) -> int:
         raise UserError(
             f"validation needs matplotlib: pip install -e '.[validate]' ({exc})"
         ) from None
+    if args.device == "cuda":
+        from .sph.targets import GpuUnavailable, cuda
+
+        try:
+            cuda()
+        except GpuUnavailable as exc:
+            raise UserError(str(exc)) from None
     out = Path(args.output)
-    results = run_validation(out, args.quick, log=lambda line: print(line, flush=True))
+    log = functools.partial(print, flush=True)
+    results = run_validation(out, args.quick, log=log, device=args.device)
     for r in results:
         print(f"{r.title}: {r.line}")
     print(f"report: {out / 'report.md'}")

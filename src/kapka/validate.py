@@ -7,6 +7,8 @@ the tables in tests/data (Martin & Moyce 1952) and the formulas in the docstring
 
 from __future__ import annotations
 
+import contextvars
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -16,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import simulate
+from .runner import new_simulation, simulate
 from .scene import load_scene
-from .simulation import Simulation, SimulationBlowup
+from .simulation import SimulationBlowup
 from .sph.solvers import SOLVERS
 
 PRESSURE_TOLERANCE = 0.02  # of rho0 g H: the hydrostatic case's line (issue 11)
@@ -66,10 +68,16 @@ def _tolerance(scene) -> float | None:
     return SOLVERS[name].tolerance(scene.solver_settings(name))
 
 
+DEVICE = contextvars.ContextVar("device", default="cpu")  # where run_validation runs the cases
+
+
 def _run(scene, on_frame) -> tuple:
-    """Simulate ``scene``; returns its statistics, the simulation and "" or, for a run that
-    became unstable, the reason (the case then fails with it instead of stopping)."""
-    sim = Simulation(scene)
+    """Simulate ``scene`` on DEVICE; returns its statistics, the simulation and "" or, for a
+    run that became unstable, the reason (the case then fails with it instead of stopping).
+    A case the GPU cannot run yet raises GpuUnavailable."""
+    settings = dataclasses.replace(scene.simulation, device=DEVICE.get())
+    scene = dataclasses.replace(scene, simulation=settings)
+    sim = new_simulation(scene)
     try:
         simulate(scene, on_frame=on_frame, simulation=sim)
     except SimulationBlowup as exc:
@@ -663,13 +671,26 @@ def solver_cost(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
 CASES = (hydrostatic, dam_break, inviscid_energy, poiseuille, droplet, solver_cost)
 
 
-def run_validation(out: Path, quick: bool, log: Callable[[str], None] = print) -> list[CaseResult]:
-    """Run every case, write ``out/report.md`` with its plots, return the results."""
+def run_validation(
+    out: Path, quick: bool, log: Callable[[str], None] = print, device: str = "cpu"
+) -> list[CaseResult]:
+    """Run every case on ``device``, write ``out/report.md`` with its plots, return the
+    results; a case the GPU does not run yet fails with the reason."""
+    from .sph.targets import GpuUnavailable
+
     out.mkdir(parents=True, exist_ok=True)
     results = []
-    for case in CASES:
-        log(f"{case.__name__.replace('_', ' ')}...")
-        results.append(case(out, quick, log))
+    token = DEVICE.set(device)
+    try:
+        for case in CASES:
+            title = case.__name__.replace("_", " ")
+            log(f"{title}...")
+            try:
+                results.append(case(out, quick, log))
+            except GpuUnavailable as exc:
+                results.append(CaseResult(title.capitalize(), False, f"FAIL: {exc}"))
+    finally:
+        DEVICE.reset(token)
     write_report(results, out, quick)
     return results
 

@@ -29,12 +29,18 @@ def loops_of_a_step(overrides: dict) -> dict:
 
     targets.TwoTargets.__call__ = record
     try:
-        for solver in ("wcsph", "dfsph", "iisph"):
-            sim = Simulation(kapka.load_scene("cube", overrides | {"simulation.solver": solver}))
+        runs = [{"simulation.solver": solver} for solver in ("wcsph", "dfsph", "iisph")]
+        runs += [
+            {"fluid.surface_tension": 0.07, "fluid.surface_tension_model": model}
+            for model in ("akinci2013", "becker2007")
+        ]
+        for run in runs:
+            sim = Simulation(kapka.load_scene("cube", overrides | run))
             sim.compute_initial_density()
             sim.step()
             sim.step()  # DFSPH's divergence solve and warm start from the second step on
             sim.particles_in_solids()
+            sim.energy()
     finally:
         targets.TwoTargets.__call__ = call
     ids = nt.int32[::1]

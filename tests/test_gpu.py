@@ -107,9 +107,21 @@ def test_the_gpu_reductions_match_the_cpus_and_see_a_nan():
     assert all(np.isnan(max_norms(cuda.to_device(v), cuda.to_device(a))))
 
 
-@pytest.mark.parametrize("solver", ["wcsph", "dfsph", "iisph"])
-def test_a_gpu_run_follows_the_cpu_run_step_for_step(solver):
-    scene = kapka.load_scene("cube", TANK | {"simulation.solver": solver})
+@pytest.mark.parametrize(
+    "solver, tension",
+    [
+        ("wcsph", None),
+        ("dfsph", None),
+        ("iisph", None),
+        ("wcsph", "akinci2013"),
+        ("dfsph", "becker2007"),
+    ],
+)
+def test_a_gpu_run_follows_the_cpu_run_step_for_step(solver, tension):
+    overrides = {"simulation.solver": solver}
+    if tension:  # a strong pull, so that it moves the particles within the few steps
+        overrides |= {"fluid.surface_tension": 0.5, "fluid.surface_tension_model": tension}
+    scene = kapka.load_scene("cube", TANK | overrides)
     tolerance = TOLERANCE if solver == "wcsph" else ROUND_OFF
     cpu, gpu = Simulation(scene), gpu_simulation(scene)
     for sim in (cpu, gpu):
@@ -132,6 +144,8 @@ def test_a_gpu_run_follows_the_cpu_run_step_for_step(solver):
         np.testing.assert_allclose(b.state[name], a.state[name], atol=1e-3 * largest)
     assert np.abs(a.velocity).max() > 0.01  # it moved: the comparison is not of a fluid at rest
     assert gpu.stats.wall_crossings == cpu.stats.wall_crossings
+    cpu.check_energy(), gpu.check_energy()  # the budget's start, then its value now
+    assert gpu.energy() == pytest.approx(cpu.energy(), rel=max(tolerance, 1e-6))
 
 
 def test_kapka_simulate_device_cuda_records_the_cpus_frames(tmp_path):
@@ -203,6 +217,9 @@ def test_every_kernel_compiles_for_an_h100():
         "apply_kappa_of",
         "density_and_factor_of",
         "pressure_update_of",
+        "surface_normal_of",
+        "pair_force_of",
+        "energy_of",
         "acceleration_of",
         "density_and_pressure_of",
         "wall_force_of",
@@ -218,10 +235,7 @@ def test_the_gui_and_the_cli_refuse_the_same_scenes_for_the_gpu():
     from kapka.gpu_simulation import gpu_refusal
 
     assert gpu_refusal(kapka.load_scene("cube", TANK)) is None
-    for overrides, named in (
-        ({"walls.method": "akinci2012"}, "walls.method = akinci2012"),
-        ({"fluid.surface_tension": 0.07}, "surface tension"),
-    ):
+    for overrides, named in (({"walls.method": "akinci2012"}, "walls.method = akinci2012"),):
         message = gpu_refusal(kapka.load_scene("cube", TANK | overrides))
         assert message.startswith(f"--device cuda does not run {named} yet"), message
     wcsph = {"simulation.solver": "wcsph"}

@@ -23,7 +23,7 @@ import numpy as np
 
 from .scene import Scene
 from .simulation import Simulation
-from .sph.targets import GpuUnavailable, cuda
+from .sph.targets import GpuUnavailable, cuda, on_device
 
 GPU_SOLVERS = ("wcsph", "dfsph", "iisph")
 PARTICLE_ARRAYS = ("x", "v", "a", "rho", "p", "ids")
@@ -38,7 +38,6 @@ def gpu_problem(scene: Scene) -> str | None:
         (not scene.bodies, "rigid bodies"),
         (not scene.inlets and not scene.outlets, "inlets and outlets"),
         (not scene.container.periodic, "periodic axes"),
-        (scene.fluid.surface_tension == 0.0, "surface tension"),
     )
     for fine, what in checks:
         if not fine:
@@ -80,6 +79,7 @@ class GpuSimulation(Simulation):
         self._host: dict[str, np.ndarray] | None = None  # the state at self._host_step
         self._host_step = -1
         self._setting_up = False
+        self._host_tension = 0.0
 
     def _send(self) -> None:
         """The particle arrays and the solver's per-particle arrays to the device."""
@@ -165,6 +165,12 @@ class GpuSimulation(Simulation):
         with self.on_host():
             super().check_energy()
 
+    def tension_energy(self) -> float:
+        """On the device; on the host (no neighbour lists there) the value on_host found."""
+        if on_device(self.x):
+            return super().tension_energy()
+        return self._host_tension
+
     def frame(self, index: int = 0):
         with self.on_host():
             return super().frame(index)
@@ -173,6 +179,7 @@ class GpuSimulation(Simulation):
     def on_host(self):
         """The particle arrays and the solver's carried ones as host arrays (copied once per
         step) while inside; no neighbour lists."""
+        self._host_tension = self.tension_energy()  # while the lists are on the device
         owners = [(self, name) for name in PARTICLE_ARRAYS]
         owners += [(self.solver, name) for name in self.solver.carried]
         if self._host_step != self.steps or self._host is None:

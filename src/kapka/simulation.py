@@ -29,6 +29,7 @@ from .sph.material import Material
 from .sph.periodic import inverse, periods, wrap_positions
 from .sph.solvers import SOLVERS
 from .sph.surface_tension import SURFACE_TENSIONS
+from .sph.targets import empty
 from .sph.time_step import max_norms, stable_time_step
 from .sph.viscosity import lattice_normalization
 
@@ -546,11 +547,16 @@ class Simulation:
         total = mechanical_energy(self.x, self.v, mat.mass, self.head_gravity, self.floor)
         total -= self.body_work
         total += self.solver.internal_energy()
-        if self.tension and self.count.shape[0] == self.particle_count:  # neighbours of x
-            work = np.empty((self.particle_count, 3))
-            args = (self.nbr, self.count, mat, self.tension, work)
-            total += self.tension_model.energy(self.x, self.rho, *args)
-        return total
+        return total + self.tension_energy()
+
+    def tension_energy(self) -> float:
+        """The surface tension's potential energy (J) of the current neighbours, 0 without
+        surface tension or before the first neighbour search."""
+        if not self.tension or self.count.shape[0] != self.particle_count:
+            return 0.0
+        work = empty((self.particle_count, 3), np.float64, like=self.x)
+        args = (self.nbr, self.count, self.material, self.tension, work)
+        return self.tension_model.energy(self.x, self.rho, *args)
 
     def energy_band(self) -> float:
         """The resolution's uncertainty of the energy (J): the whole fluid one particle

@@ -22,6 +22,7 @@ from numba import njit, prange
 
 from ..kernels import kernel_grad_factor
 from ..periodic import nearest_image
+from ..targets import two_targets
 from .lattice import surface_energy_strength
 
 title = "cohesion kernel of Akinci et al. 2013"
@@ -67,52 +68,66 @@ def strength(sigma, dimension, diameter, h, mass, volume):
     return surface_energy_strength(pair_energy, sigma, dimension, diameter, h, mass)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def surface_normals(x, rho, nbr, count, mat, out):
+@njit(cache=True, fastmath=True, inline="always")
+def surface_normal_of(i, x, rho, nbr, count, mat, out):
     """n_i = h sum_j (m_j / rho_j) grad W_ij (Akinci et al. 2013, Eq. 3): zero inside the
     fluid, about the outward unit normal at its surface."""
     inv_h = 1.0 / mat.h
-    for i in prange(x.shape[0]):
-        n0 = 0.0
-        n1 = 0.0
-        n2 = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
-            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-            g = mat.mass / rho[j] * kernel_grad_factor(r, inv_h, mat.sigma)
-            n0 += g * d0
-            n1 += g * d1
-            n2 += g * d2
-        out[i, 0] = mat.h * n0
-        out[i, 1] = mat.h * n1
-        out[i, 2] = mat.h * n2
+    n0 = 0.0
+    n1 = 0.0
+    n2 = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+        r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+        g = mat.mass / rho[j] * kernel_grad_factor(r, inv_h, mat.sigma)
+        n0 += g * d0
+        n1 += g * d1
+        n2 += g * d2
+    out[i, 0] = mat.h * n0
+    out[i, 1] = mat.h * n1
+    out[i, 2] = mat.h * n2
 
 
+@two_targets(surface_normal_of)
 @njit(cache=True, parallel=True, fastmath=True)
-def pair_forces(x, rho, nbr, count, mat, strength, normal, out):
-    """a_i of the module docstring (gamma = ``strength``) from the normals, into ``out``."""
+def surface_normals(x, rho, nbr, count, mat, out):
+    """:func:`surface_normal_of` every particle."""
+    for i in prange(x.shape[0]):
+        surface_normal_of(i, x, rho, nbr, count, mat, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def pair_force_of(i, x, rho, nbr, count, mat, strength, normal, out):
+    """a_i of the module docstring (gamma = ``strength``) from the normals, into ``out[i]``."""
     inv_h = 1.0 / mat.h
     cohesion = strength * mat.mass * inv_h * inv_h * inv_h
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+        r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+        boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
+        s = 0.0
+        if r > 0.0:
+            s = -boost * cohesion * cohesion_shape(r * inv_h) / r
+        c = -boost * strength * CURVATURE
+        a0 += s * d0 + c * (normal[i, 0] - normal[j, 0])
+        a1 += s * d1 + c * (normal[i, 1] - normal[j, 1])
+        a2 += s * d2 + c * (normal[i, 2] - normal[j, 2])
+    out[i, 0] = a0
+    out[i, 1] = a1
+    out[i, 2] = a2
+
+
+@two_targets(pair_force_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def pair_forces(x, rho, nbr, count, mat, strength, normal, out):
+    """:func:`pair_force_of` every particle."""
     for i in prange(x.shape[0]):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
-            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
-            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-            boost = 2.0 * mat.rest_density / (rho[i] + rho[j])
-            s = 0.0
-            if r > 0.0:
-                s = -boost * cohesion * cohesion_shape(r * inv_h) / r
-            c = -boost * strength * CURVATURE
-            a0 += s * d0 + c * (normal[i, 0] - normal[j, 0])
-            a1 += s * d1 + c * (normal[i, 1] - normal[j, 1])
-            a2 += s * d2 + c * (normal[i, 2] - normal[j, 2])
-        out[i, 0] = a0
-        out[i, 1] = a1
-        out[i, 2] = a2
+        pair_force_of(i, x, rho, nbr, count, mat, strength, normal, out)
 
 
 def accelerations(x, rho, nbr, count, mat, strength, work, out):
@@ -121,20 +136,29 @@ def accelerations(x, rho, nbr, count, mat, strength, work, out):
     pair_forces(x, rho, nbr, count, mat, strength, work, out)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def energy(x, rho, nbr, count, mat, strength, work):
-    """The cohesion's pair potential U = -gamma m^2 Phi(r) summed over the pairs (J)."""
+@njit(cache=True, fastmath=True, inline="always")
+def energy_of(i, x, rho, nbr, count, mat, strength, work):
+    """-Phi of particle i's pairs for gamma = 1 (J)."""
     inv_h = 1.0 / mat.h
+    own = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        if j != i:
+            d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+            r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+            own += pair_energy(r, mat.mass, inv_h, mat.sigma)
+    return own
+
+
+@two_targets(energy_of, total="float64")
+@njit(cache=True, parallel=True, fastmath=True)
+def _pair_energies(x, rho, nbr, count, mat, strength, work):
     total = 0.0
     for i in prange(x.shape[0]):
-        own = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
-            if j != i:
-                d0, d1, d2 = nearest_image(
-                    x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
-                )
-                r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-                own += pair_energy(r, mat.mass, inv_h, mat.sigma)
-        total += own
-    return 0.5 * strength * total
+        total += energy_of(i, x, rho, nbr, count, mat, strength, work)
+    return total
+
+
+def energy(x, rho, nbr, count, mat, strength, work) -> float:
+    """The cohesion's pair potential U = -gamma m^2 Phi(r) summed over the pairs (J)."""
+    return 0.5 * strength * _pair_energies(x, rho, nbr, count, mat, strength, work)

@@ -16,6 +16,7 @@ from numba import njit, prange
 
 from ..kernels import kernel_tail_moment, kernel_w
 from ..periodic import nearest_image
+from ..targets import two_targets
 from .lattice import surface_energy_strength
 
 title = "micro-scale cohesion, Becker & Teschner 2007"
@@ -32,41 +33,57 @@ def strength(sigma, dimension, diameter, h, mass, volume):
     return surface_energy_strength(pair_energy, sigma, dimension, diameter, h, mass)
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def acceleration_of(i, x, rho, nbr, count, mat, strength, work, out):
+    """a_i of the module docstring (kappa = ``strength``; ``work`` unused) into ``out[i]``."""
+    inv_h = 1.0 / mat.h
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+        r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+        s = -strength * kernel_w(r, inv_h, mat.sigma)
+        a0 += s * d0
+        a1 += s * d1
+        a2 += s * d2
+    out[i, 0] = a0
+    out[i, 1] = a1
+    out[i, 2] = a2
+
+
+@two_targets(acceleration_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def accelerations(x, rho, nbr, count, mat, strength, work, out):
-    """a_i of the module docstring (kappa = ``strength``; ``work`` unused) into ``out``."""
-    inv_h = 1.0 / mat.h
+    """:func:`acceleration_of` every particle."""
     for i in prange(x.shape[0]):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
+        acceleration_of(i, x, rho, nbr, count, mat, strength, work, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def energy_of(i, x, rho, nbr, count, mat, strength, work):
+    """U of particle i's pairs for kappa = 1 (J)."""
+    inv_h = 1.0 / mat.h
+    own = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        if j != i:
             d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
             r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-            s = -strength * kernel_w(r, inv_h, mat.sigma)
-            a0 += s * d0
-            a1 += s * d1
-            a2 += s * d2
-        out[i, 0] = a0
-        out[i, 1] = a1
-        out[i, 2] = a2
+            own += pair_energy(r, mat.mass, inv_h, mat.sigma)
+    return own
 
 
+@two_targets(energy_of, total="float64")
 @njit(cache=True, parallel=True, fastmath=True)
-def energy(x, rho, nbr, count, mat, strength, work):
-    """The pair potential U summed over the pairs (J)."""
-    inv_h = 1.0 / mat.h
+def _pair_energies(x, rho, nbr, count, mat, strength, work):
     total = 0.0
     for i in prange(x.shape[0]):
-        own = 0.0
-        for k in range(count[i]):
-            j = nbr[i, k]
-            if j != i:
-                d0, d1, d2 = nearest_image(
-                    x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat
-                )
-                r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
-                own += pair_energy(r, mat.mass, inv_h, mat.sigma)
-        total += own
-    return 0.5 * strength * total
+        total += energy_of(i, x, rho, nbr, count, mat, strength, work)
+    return total
+
+
+def energy(x, rho, nbr, count, mat, strength, work) -> float:
+    """The pair potential U summed over the pairs (J)."""
+    return 0.5 * strength * _pair_energies(x, rho, nbr, count, mat, strength, work)

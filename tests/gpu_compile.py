@@ -11,7 +11,7 @@ from numba.cuda import compile_ptx
 
 import kapka
 from kapka.simulation import Simulation
-from kapka.sph import gpu_grid, gpu_reductions, grid, targets
+from kapka.sph import array_ops, gpu_grid, gpu_reductions, grid, periodic, targets
 
 CC = (9, 0)
 
@@ -24,7 +24,7 @@ def loops_of_a_step(overrides: dict) -> dict:
 
     def record(loop, *args):
         types = tuple(numba.typeof(a) for a in args)
-        seen.setdefault((loop.body.__name__, types), (loop, types))
+        seen.setdefault((loop.body.__name__, str(types)), (loop, types))
         return call(loop, *args)
 
     targets.TwoTargets.__call__ = record
@@ -34,8 +34,9 @@ def loops_of_a_step(overrides: dict) -> dict:
             {"fluid.surface_tension": 0.07, "fluid.surface_tension_model": model}
             for model in ("akinci2013", "becker2007")
         ]
-        for run in runs:
-            sim = Simulation(kapka.load_scene("cube", overrides | run))
+        scenes = [("cube", overrides | run) for run in runs] + [("poiseuille_2d", {})]
+        for name, scene_overrides in scenes:
+            sim = Simulation(kapka.load_scene(name, scene_overrides))
             sim.compute_initial_density()
             sim.step()
             sim.step()  # DFSPH's divergence solve and warm start from the second step on
@@ -43,10 +44,28 @@ def loops_of_a_step(overrides: dict) -> dict:
             sim.energy()
     finally:
         targets.TwoTargets.__call__ = call
-    ids = nt.int32[::1]
-    order = nt.int64[::1]
-    seen["gather_value", ()] = (grid.gather_values, (ids, order, ids))
     return seen
+
+
+def device_only_loops() -> list:
+    """The two-target loops that only a GPU run calls (its host runs NumPy instead)."""
+    f32, f64, i32, i64 = nt.float32[::1], nt.float64[::1], nt.int32[::1], nt.int64[::1]
+    vec = nt.float32[:, ::1]
+    s = nt.float64
+    return [
+        (grid.gather_values, (i32, i64, i32)),
+        (periodic._wrap_all, (vec, f64, f64)),
+        (array_ops._add_scaled, (vec, vec, s)),
+        (array_ops._add_scaled_values, (f32, f32, s)),
+        (array_ops._scale, (f32, s)),
+        (array_ops._scaled, (f32, f32, s)),
+        (array_ops._scaled_sum, (f32, f32, f32, s)),
+        (array_ops._affine_sum, (f64, f32, f32, s, s)),
+        (array_ops._zero_where_below, (f32, i32, nt.int64)),
+        (array_ops._zero_where_below, (f32, f32, s)),
+        (array_ops._positive_sum, (f32,)),
+        (array_ops._positive_sum, (f64,)),
+    ]
 
 
 def gpu_only() -> list:
@@ -63,13 +82,15 @@ def gpu_only() -> list:
         (gpu_grid._compact, (i32, i64, i64)),
         (gpu_reductions._squares, (vec, vec, f64, f64, i32)),
         (gpu_reductions._excess, (f32, nt.float64, f64)),
+        (gpu_reductions._column, (vec, nt.int64, f64)),
     ]
 
 
 def main(overrides: dict) -> None:
-    for (name, _), (loop, types) in loops_of_a_step(overrides).items():
+    loops = list(loops_of_a_step(overrides).values()) + device_only_loops()
+    for loop, types in loops:
         code = targets.ptx(loop, types, CC)
-        print(f"{name} {len(code)}")
+        print(f"{loop.body.__name__} {len(code)}")
     for kernel, types in gpu_only():
         code, _ = compile_ptx(kernel.py_func, types, cc=CC)
         print(f"{kernel.py_func.__name__} {len(code)}")

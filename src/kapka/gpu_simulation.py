@@ -37,7 +37,6 @@ def gpu_problem(scene: Scene) -> str | None:
         (scene.container.mesh is None and not scene.solid_meshes, "mesh walls"),
         (not scene.bodies, "rigid bodies"),
         (not scene.inlets and not scene.outlets, "inlets and outlets"),
-        (not scene.container.periodic, "periodic axes"),
     )
     for fine, what in checks:
         if not fine:
@@ -69,7 +68,7 @@ class GpuSimulation(Simulation):
         super().__init__(scene)
         from .sph.gpu_grid import GpuNeighbourSearch
 
-        self.gpu_search = GpuNeighbourSearch(self.geometry, self.h)
+        self.gpu_search = GpuNeighbourSearch(self.geometry, self.h, period=self.period)
         self._send()
         self._solids = tuple(_to_device(value) for value in self._solids)
         self._host_boundary = copy.copy(self.boundary)  # for the set-up on the host
@@ -155,6 +154,11 @@ class GpuSimulation(Simulation):
         from .sph.gpu_reductions import compression
 
         return compression(self.rho, self.material.rest_density)
+
+    def velocity_sum(self) -> np.ndarray:
+        from .sph.gpu_reductions import column_sums
+
+        return column_sums(self.v)
 
     def motion(self) -> tuple[float, float]:
         from .sph.gpu_reductions import max_norms

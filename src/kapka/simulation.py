@@ -459,7 +459,7 @@ class Simulation:
         if self.material.periodic:  # back through the opposite face; gravity's work along it
             wrap_positions(self.x, self.box_min, self.period)
             drive = np.where(self.period > 0, (mat.gravity_x, mat.gravity_y, mat.gravity_z), 0)
-            self.body_work += dt * mat.mass * float(self.v.sum(axis=0, dtype=np.float64) @ drive)
+            self.body_work += dt * mat.mass * float(self.velocity_sum() @ drive)
         before = self.time
         self.time += dt
         self.steps += 1
@@ -529,6 +529,10 @@ class Simulation:
                 self.solver.likely_cause("compression"),
             )
         return mean_error
+
+    def velocity_sum(self) -> np.ndarray:
+        """sum_i v_i (3,), in float64."""
+        return self.v.sum(axis=0, dtype=np.float64)
 
     def compression(self) -> tuple[float, float]:
         """Mean and largest (rho_i - rho0)+ (kg/m^3) of the fluid particles now."""

@@ -25,7 +25,13 @@ import functools
 import numpy as np
 from numba import cuda as numba_cuda
 
-from .grid import OUTSIDE, build_neighbour_lists, cell_indices
+from .grid import (
+    OUTSIDE,
+    NeighbourSearch,
+    build_neighbour_lists,
+    build_periodic_neighbour_lists,
+    cell_indices,
+)
 from .targets import THREADS, cuda
 
 
@@ -165,9 +171,12 @@ class GpuNeighbourSearch:
     """:class:`kapka.sph.grid.NeighbourSearch` of a fluid against itself, on the GPU: the
     arrays in and out are device arrays."""
 
-    def __init__(self, domain, h: float, capacity: int = 64):
+    def __init__(self, domain, h: float, capacity: int = 64, period=None):
         cu = cuda()
         self.geometry = domain
+        search = NeighbourSearch(domain, h, capacity, period)  # its periodic reach
+        self._period = cu.to_device(search.period) if search.period.any() else None
+        self._reach = cu.to_device(search.reach)
         self.h = h
         self.capacity = capacity
         cells = domain.cell_count
@@ -207,7 +216,10 @@ class GpuNeighbourSearch:
                 self._nbr = cu.device_array((max(n, 1), self.capacity), np.int32)
             nbr = self._nbr[:n]
             grid = (x, queries, x, cell_start, self._origin, self._inv_cell, self._dims, self.h)
-            build_neighbour_lists(*grid, nbr, count)
+            if self._period is None:
+                build_neighbour_lists(*grid, nbr, count)
+            else:
+                build_periodic_neighbour_lists(*grid, self._period, self._reach, nbr, count)
             most = largest(count) if n else 0
             if most <= self.capacity:
                 return nbr, count

@@ -1,6 +1,7 @@
-"""The two reductions of a step on the GPU: the largest speed and acceleration (for the time
-step and the blow-up check, kapka.sph.time_step.max_norms) and the fluid's compression (for
-the density check, kapka.simulation.Simulation.compression)."""
+"""The reductions of a step on the GPU: the largest speed and acceleration (for the time step
+and the blow-up check, kapka.sph.time_step.max_norms), the fluid's compression (for the
+density check, kapka.simulation.Simulation.compression) and, along periodic axes, the sum of
+the velocities (gravity's work, Simulation.velocity_sum)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,13 @@ def _squares(v, a, v2, a2, bad):
         a2[i] = t
         if not (math.isfinite(s) and math.isfinite(t)):
             bad[0] = 1
+
+
+@numba_cuda.jit
+def _column(v, c, out):
+    i = numba_cuda.grid(1)
+    if i < v.shape[0]:
+        out[i] = v[i, c]
 
 
 @numba_cuda.jit
@@ -64,3 +72,18 @@ def compression(rho, rest_density: float) -> tuple[float, float]:
     excess = cu.device_array(n, np.float64)
     _excess[blocks(n), THREADS](rho, rest_density, excess)
     return float(total(excess)) / n, float(largest(excess))
+
+
+def column_sums(v) -> np.ndarray:
+    """sum_i v_i of a device array (n, 3), in float64 (3,)."""
+    cu = cuda()
+    n = v.shape[0]
+    sums = np.zeros(3)
+    if n == 0:
+        return sums
+    _, total = _reducers()
+    column = cu.device_array(n, np.float64)
+    for c in range(3):
+        _column[blocks(n), THREADS](v, c, column)
+        sums[c] = total(column)
+    return sums

@@ -197,51 +197,62 @@ def build_neighbour_lists(xq, queries, xs, cell_start, origin, inv_cell, dims, h
         neighbours_of(m, xq, queries, xs, cell_start, origin, inv_cell, dims, h, nbr, count)
 
 
+@njit(cache=True, inline="always")
+def periodic_neighbours_of(
+    m, xq, queries, xs, cell_start, origin, inv_cell, dims, h, period, reach, nbr, count
+):  # fmt: skip
+    """:func:`neighbours_of` with the cells wrapping around along the axes of ``period`` > 0,
+    ``reach[a]`` cells each way along axis a, and the pairs' distances across the nearest
+    image."""
+    capacity = nbr.shape[1]
+    h2 = h * h
+    i = queries[m]
+    p0, p1, p2 = xq[i, 0], xq[i, 1], xq[i, 2]
+    g0 = min(max(_cell_coord(p0, origin[0], inv_cell), 0), dims[0] - 1)
+    g1 = min(max(_cell_coord(p1, origin[1], inv_cell), 0), dims[1] - 1)
+    g2 = min(max(_cell_coord(p2, origin[2], inv_cell), 0), dims[2] - 1)
+    r2 = reach[2] if dims[2] > 1 else 0
+    k = 0
+    for o0 in range(-reach[0], reach[0] + 1):
+        c0 = _wrapped_cell(g0 + o0, dims[0], period[0])
+        if c0 < 0:
+            continue
+        for o1 in range(-reach[1], reach[1] + 1):
+            c1 = _wrapped_cell(g1 + o1, dims[1], period[1])
+            if c1 < 0:
+                continue
+            for o2 in range(-r2, r2 + 1):
+                c2 = _wrapped_cell(g2 + o2, dims[2], period[2])
+                if c2 < 0:
+                    continue
+                c = (c0 * dims[1] + c1) * dims[2] + c2
+                for j in range(cell_start[c], cell_start[c + 1]):
+                    d0 = p0 - xs[j, 0]
+                    d1 = p1 - xs[j, 1]
+                    d2 = p2 - xs[j, 2]
+                    if period[0] > 0.0:
+                        d0 -= period[0] * round(d0 / period[0])
+                    if period[1] > 0.0:
+                        d1 -= period[1] * round(d1 / period[1])
+                    if period[2] > 0.0:
+                        d2 -= period[2] * round(d2 / period[2])
+                    if d0 * d0 + d1 * d1 + d2 * d2 < h2:
+                        if k < capacity:
+                            nbr[i, k] = j
+                        k += 1
+    count[i] = k
+
+
+@two_targets(periodic_neighbours_of, trips=lambda xq, queries, *rest: queries.shape[0])
 @njit(cache=True, parallel=True)
 def build_periodic_neighbour_lists(
     xq, queries, xs, cell_start, origin, inv_cell, dims, h, period, reach, nbr, count
 ):  # fmt: skip
-    """:func:`build_neighbour_lists` with the cells wrapping around along the axes of
-    ``period`` > 0, ``reach[a]`` cells each way along axis a, and the pairs' distances
-    across the nearest image."""
-    capacity = nbr.shape[1]
-    h2 = h * h
+    """:func:`periodic_neighbours_of` every query point."""
     for m in prange(queries.shape[0]):
-        i = queries[m]
-        p0, p1, p2 = xq[i, 0], xq[i, 1], xq[i, 2]
-        g0 = min(max(_cell_coord(p0, origin[0], inv_cell), 0), dims[0] - 1)
-        g1 = min(max(_cell_coord(p1, origin[1], inv_cell), 0), dims[1] - 1)
-        g2 = min(max(_cell_coord(p2, origin[2], inv_cell), 0), dims[2] - 1)
-        r2 = reach[2] if dims[2] > 1 else 0
-        k = 0
-        for o0 in range(-reach[0], reach[0] + 1):
-            c0 = _wrapped_cell(g0 + o0, dims[0], period[0])
-            if c0 < 0:
-                continue
-            for o1 in range(-reach[1], reach[1] + 1):
-                c1 = _wrapped_cell(g1 + o1, dims[1], period[1])
-                if c1 < 0:
-                    continue
-                for o2 in range(-r2, r2 + 1):
-                    c2 = _wrapped_cell(g2 + o2, dims[2], period[2])
-                    if c2 < 0:
-                        continue
-                    c = (c0 * dims[1] + c1) * dims[2] + c2
-                    for j in range(cell_start[c], cell_start[c + 1]):
-                        d0 = p0 - xs[j, 0]
-                        d1 = p1 - xs[j, 1]
-                        d2 = p2 - xs[j, 2]
-                        if period[0] > 0.0:
-                            d0 -= period[0] * np.rint(d0 / period[0])
-                        if period[1] > 0.0:
-                            d1 -= period[1] * np.rint(d1 / period[1])
-                        if period[2] > 0.0:
-                            d2 -= period[2] * np.rint(d2 / period[2])
-                        if d0 * d0 + d1 * d1 + d2 * d2 < h2:
-                            if k < capacity:
-                                nbr[i, k] = j
-                            k += 1
-        count[i] = k
+        periodic_neighbours_of(
+            m, xq, queries, xs, cell_start, origin, inv_cell, dims, h, period, reach, nbr, count
+        )  # fmt: skip
 
 
 @njit(cache=True, inline="always")

@@ -10,7 +10,9 @@ exceed twice the support radius so that a pair has one nearest image only.
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from .targets import on_device, two_targets
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -42,9 +44,31 @@ def inverse(period: np.ndarray) -> np.ndarray:
     return np.divide(1.0, period, out=np.zeros(3), where=period > 0)
 
 
-def wrap_positions(x: np.ndarray, lower: np.ndarray, period: np.ndarray) -> None:
+@njit(cache=True, inline="always")
+def wrap_of(i, x, lower, period):
+    """:func:`wrap_positions` of particle i, as NumPy computes it there: in float64, then
+    rounded to x's float32."""
+    for a in range(3):
+        if period[a] > 0.0:
+            top = lower[a] + period[a]
+            if x[i, a] < lower[a] or x[i, a] >= top:
+                back = np.float32(lower[a] + (x[i, a] - lower[a]) % period[a])
+                x[i, a] = back if back < top else np.float32(lower[a])
+
+
+@two_targets(wrap_of)
+@njit(cache=True, parallel=True)
+def _wrap_all(x, lower, period):
+    for i in prange(x.shape[0]):
+        wrap_of(i, x, lower, period)
+
+
+def wrap_positions(x, lower, period) -> None:
     """Put the particles that left the box through a periodic face back through the opposite
-    one (in place)."""
+    one (in place; NumPy on the host, :func:`wrap_of` on the device)."""
+    if on_device(x):
+        _wrap_all(x, lower, period)
+        return
     for a in np.flatnonzero(period > 0):
         column = x[:, a]
         outside = (column < lower[a]) | (column >= lower[a] + period[a])

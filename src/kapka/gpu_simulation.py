@@ -3,14 +3,14 @@
 The scene, the set-up, the solver and its step are the CPU's (:class:`~kapka.simulation.
 Simulation`); only the arrays differ. The particle arrays and the boundary's tables are
 device arrays, so every loop the solver calls runs as a CUDA kernel of the same body
-(kapka.sph.targets), the neighbour search is kapka.sph.gpu_grid's, and the two reductions a
-step needs (the largest speed and acceleration, the compression) are CUDA reductions. The
-state comes back to the host once per output frame, for the energy budget, the probes and
-the recorder.
+(kapka.sph.targets), the neighbour search is kapka.sph.gpu_grid's, and the sums a step
+needs (the largest speed and acceleration, the compression, the velocities along a periodic
+axis, the surface energy) are CUDA reductions. The set-up runs on the host; the state comes
+back to the host once per output frame, for the energy budget, the probes and the recorder.
 
-What runs on the GPU so far: the solvers of ``GPU_SOLVERS`` with the density-map walls of
-the container and its box obstacles. A scene with anything else is refused with one line
-before anything runs (:func:`gpu_problem`).
+What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension and periodic
+axes, with the density-map walls of the container and its box obstacles. A scene with
+anything else is refused with one line before anything runs (:func:`gpu_problem`).
 """
 
 from __future__ import annotations

@@ -741,6 +741,16 @@ def _serve(args, directory: Path, play_file: Path | None) -> int:
     return 0
 
 
+def _require_gpu() -> None:
+    """UserError unless numba-cuda sees a GPU (before any work of --device cuda)."""
+    from .sph.targets import GpuUnavailable, cuda
+
+    try:
+        cuda()
+    except GpuUnavailable as exc:
+        raise UserError(str(exc)) from None
+
+
 def cmd_validate(args) -> int:
     try:
         from .validate import run_validation
@@ -749,12 +759,7 @@ def cmd_validate(args) -> int:
             f"validation needs matplotlib: pip install -e '.[validate]' ({exc})"
         ) from None
     if args.device == "cuda":
-        from .sph.targets import GpuUnavailable, cuda
-
-        try:
-            cuda()
-        except GpuUnavailable as exc:
-            raise UserError(str(exc)) from None
+        _require_gpu()
     out = Path(args.output)
     log = functools.partial(print, flush=True)
     results = run_validation(out, args.quick, log=log, device=args.device)
@@ -770,12 +775,7 @@ def cmd_bench(args) -> int:
     if min(args.particles) < 100 or args.steps < 1:
         raise UserError("--particles must be at least 100 and --steps at least 1")
     if args.device == "cuda":
-        from .sph.targets import GpuUnavailable, cuda
-
-        try:
-            cuda()
-        except GpuUnavailable as exc:
-            raise UserError(str(exc)) from None
+        _require_gpu()
         run_gpu_benchmark(args.particles, args.steps)
         return 0
     if args.seconds < 0 or args.baseline_seconds < 0:

@@ -23,6 +23,7 @@ import numpy as np
 
 from .scene import Scene
 from .simulation import Simulation
+from .sph.grid import gather_rows, gather_values
 from .sph.targets import GpuUnavailable, cuda, on_device
 
 GPU_SOLVERS = ("wcsph", "dfsph", "iisph")
@@ -75,7 +76,7 @@ class GpuSimulation(Simulation):
         for name, value in vars(self.boundary).items():
             if name != "x":  # the boundary's own particles stay with the recorder
                 setattr(self.boundary, name, _to_device(value))
-        self._host: dict[str, np.ndarray] | None = None  # the state at self._host_step
+        self._host: dict = {}  # the host copy of the state at self._host_step
         self._host_step = -1
         self._setting_up = False
         self._host_tension = 0.0
@@ -93,9 +94,7 @@ class GpuSimulation(Simulation):
         """The particle arrays and the solver's per-particle arrays to the host."""
         for owner, names in ((self, PARTICLE_ARRAYS), (self.solver, list(vars(self.solver)))):
             for name in names:
-                value = getattr(owner, name)
-                if hasattr(value, "copy_to_host"):
-                    setattr(owner, name, value.copy_to_host())
+                setattr(owner, name, _to_host(getattr(owner, name)))
         self.solver._buffers.clear()
 
     def compute_initial_density(self) -> None:
@@ -128,8 +127,6 @@ class GpuSimulation(Simulation):
             self.stats.particles_lost += n - inside
             self._check_lost()
         order = order[:inside]
-        from .sph.grid import gather_rows, gather_values
-
         # as on the CPU: positions, velocities and ids follow the sort; the other arrays are
         # computed anew every step and only keep the particles' number
         x, v, ids = (cu.device_array_like(values[:inside]) for values in (self.x, self.v, self.ids))
@@ -183,10 +180,10 @@ class GpuSimulation(Simulation):
     def on_host(self):
         """The particle arrays and the solver's carried ones as host arrays (copied once per
         step) while inside; no neighbour lists."""
-        self._host_tension = self.tension_energy()  # while the lists are on the device
         owners = [(self, name) for name in PARTICLE_ARRAYS]
         owners += [(self.solver, name) for name in self.solver.carried]
-        if self._host_step != self.steps or self._host is None:
+        if self._host_step != self.steps:
+            self._host_tension = self.tension_energy()  # while the lists are on the device
             self._host = {key: _to_host(getattr(*key)) for key in owners}
             self._host_step = self.steps
         on_device = {key: getattr(*key) for key in owners}

@@ -27,10 +27,10 @@ from numba import cuda as numba_cuda
 
 from .grid import (
     OUTSIDE,
-    NeighbourSearch,
     build_neighbour_lists,
     build_periodic_neighbour_lists,
     cell_indices,
+    periodic_reach,
 )
 from .targets import THREADS, cuda
 
@@ -174,9 +174,9 @@ class GpuNeighbourSearch:
     def __init__(self, domain, h: float, capacity: int = 64, period=None):
         cu = cuda()
         self.geometry = domain
-        search = NeighbourSearch(domain, h, capacity, period)  # its periodic reach
-        self._period = cu.to_device(search.period) if search.period.any() else None
-        self._reach = cu.to_device(search.reach)
+        period = np.zeros(3) if period is None else np.asarray(period, float)
+        self._period = cu.to_device(period) if period.any() else None
+        self._reach = cu.to_device(periodic_reach(domain, period))
         self.h = h
         self.capacity = capacity
         cells = domain.cell_count

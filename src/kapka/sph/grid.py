@@ -323,6 +323,13 @@ def near_points(xq: np.ndarray, xs: np.ndarray, distance: float) -> np.ndarray:
     return count > 0
 
 
+def periodic_reach(domain: GridGeometry, period: np.ndarray) -> np.ndarray:
+    """Cells a query scans each way along every axis (3,): one more along a periodic axis
+    whose period is not a whole number of cells (the module docstring)."""
+    whole = np.abs(period / domain.cell_size - np.rint(period / domain.cell_size))
+    return np.where(whole < 1e-6, CELLS_PER_SUPPORT, CELLS_PER_SUPPORT + 1)
+
+
 class NeighbourSearch:
     """Neighbour lists within radius h of one point set against a sorted point set.
 
@@ -335,8 +342,7 @@ class NeighbourSearch:
     def __init__(self, domain: GridGeometry, h: float, capacity: int = 64, period=None):
         self.domain = domain
         self.period = np.zeros(3) if period is None else np.asarray(period, float)
-        whole = np.abs(self.period / domain.cell_size - np.rint(self.period / domain.cell_size))
-        self.reach = np.where(whole < 1e-6, CELLS_PER_SUPPORT, CELLS_PER_SUPPORT + 1)
+        self.reach = periodic_reach(domain, self.period)
         self.geometry = domain  # the grid of the last sort
         self.h = h
         self.capacity = capacity

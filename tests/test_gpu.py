@@ -191,6 +191,21 @@ def test_kapka_simulate_device_cuda_records_the_cpus_frames(tmp_path):
             assert np.abs(fa.position - fb.position).max() <= ROUND_OFF * 0.04
 
 
+def test_frames_come_back_through_reused_pinned_buffers_without_aliasing_them():
+    sim = gpu_simulation(kapka.load_scene("cube", TANK))
+    sim.compute_initial_density()
+    first = sim.frame(0)
+    kept = first.position.copy()
+    buffers = dict(sim._pinned)
+    assert buffers and all(b.flags.c_contiguous for b in buffers.values())
+    for _ in range(3):
+        sim.step()
+    second = sim.frame(1)
+    assert all(sim._pinned[key] is buffer for key, buffer in buffers.items())  # reused
+    np.testing.assert_array_equal(first.position, kept)  # the earlier frame did not change
+    assert np.abs(second.position - first.position).max() > 0
+
+
 def test_a_scene_the_gpu_cannot_run_yet_is_refused_in_one_line(tmp_path):
     result = kapka_cli(
         "simulate",

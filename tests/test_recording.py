@@ -13,7 +13,7 @@ from conftest import TINY
 from helpers import assert_one_line_error, kapka_cli
 
 import kapka
-from kapka.recording import RecordingError, RecordingWriter
+from kapka.recording import RecordingError, RecordingWriter, WriterThread
 
 
 def test_round_trip_matches_the_frames_simulated(tmp_path, tiny_cube):
@@ -43,6 +43,38 @@ def test_round_trip_matches_the_frames_simulated(tmp_path, tiny_cube):
         assert rec.boundary.shape == (0, 3)  # the default walls have no particles
         assert rec.particle_fields == ["id", "position", "velocity", "density", "pressure"]
         assert "iterations" not in rec.frame_columns  # WCSPH iterates nothing
+
+
+def test_the_writer_thread_records_the_same_file(tmp_path, tiny_cube):
+    frames = []
+    stats = kapka.simulate(tiny_cube, tmp_path / "plain.nk", on_frame=lambda f, s: frames.append(f))
+    writer = WriterThread(RecordingWriter(tmp_path / "thread.nk", tiny_cube), depth=1)
+    for frame in frames:
+        writer.write(frame, 0, 0.0)
+    writer.close(stats)
+    with (
+        kapka.Recording.open(tmp_path / "plain.nk") as a,
+        kapka.Recording.open(tmp_path / "thread.nk") as b,
+    ):
+        assert a.frame_count == b.frame_count == len(frames) and b.status == "completed"
+        for k in range(a.frame_count):
+            np.testing.assert_array_equal(a.frame(k).position, b.frame(k).position)
+            assert a.frame(k).values == b.frame(k).values
+
+
+def test_a_failed_write_in_the_writer_thread_is_raised_and_the_file_closed(tmp_path, tiny_cube):
+    frames = []
+    kapka.simulate(tiny_cube, on_frame=lambda f, s: frames.append(f))
+    broken = frames[1]
+    broken.particles = {**broken.particles, "position": broken.position[:, :2]}  # wrong shape
+    writer = WriterThread(RecordingWriter(tmp_path / "run.nk", tiny_cube))
+    with pytest.raises((TypeError, ValueError)):
+        for frame in frames:
+            writer.write(frame)
+        writer.close()
+    writer.close()  # safe to call again
+    with kapka.Recording.open(tmp_path / "run.nk") as rec:
+        assert rec.frame_count == 1  # the frame before the failure, intact
 
 
 @pytest.mark.parametrize(("solver", "columns"), [("dfsph", 2), ("iisph", 1)])

@@ -6,7 +6,9 @@ device arrays, so every loop the solver calls runs as a CUDA kernel of the same 
 (kapka.sph.targets), the neighbour search is kapka.sph.gpu_grid's, and the sums a step
 needs (the largest speed and acceleration, the compression, the velocities along a periodic
 axis, the surface energy) are CUDA reductions. The set-up runs on the host; the state comes
-back to the host once per output frame, for the energy budget, the probes and the recorder.
+back to the host once per output frame (into pinned buffers, reused from frame to frame), for
+the energy budget, the probes and the recorder, which writes it in a thread of its own while
+the next steps run (recording.WriterThread).
 
 What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension and periodic
 axes, with the density-map walls of the container and its box obstacles. A scene with
@@ -62,6 +64,8 @@ def gpu_refusal(scene: Scene) -> str | None:
 class GpuSimulation(Simulation):
     """:class:`~kapka.simulation.Simulation` on the GPU (module docstring)."""
 
+    writes_behind = True  # the host thread mostly waits for the device meanwhile
+
     def __init__(self, scene: Scene):
         problem = gpu_refusal(scene)
         if problem:
@@ -77,6 +81,7 @@ class GpuSimulation(Simulation):
             if name != "x":  # the boundary's own particles stay with the recorder
                 setattr(self.boundary, name, _to_device(value))
         self._host: dict = {}  # the host copy of the state at self._host_step
+        self._pinned: dict = {}  # the page-locked buffers it is copied into
         self._host_step = -1
         self._setting_up = False
         self._host_tension = 0.0
@@ -184,7 +189,7 @@ class GpuSimulation(Simulation):
         owners += [(self.solver, name) for name in self.solver.carried]
         if self._host_step != self.steps:
             self._host_tension = self.tension_energy()  # while the lists are on the device
-            self._host = {key: _to_host(getattr(*key)) for key in owners}
+            self._host = {key: self._pinned_copy(key, getattr(*key)) for key in owners}
             self._host_step = self.steps
         on_device = {key: getattr(*key) for key in owners}
         nbr, count = self.nbr, self.count
@@ -197,6 +202,17 @@ class GpuSimulation(Simulation):
             for (owner, name), values in on_device.items():
                 setattr(owner, name, values)
             self.nbr, self.count = nbr, count
+
+    def _pinned_copy(self, key, value):
+        """``value`` copied into the page-locked buffer kept for ``key`` (a new one when its
+        shape changed): the fastest copy from the device, made once per output frame. What
+        the frame takes from it is a copy (Simulation.frame orders it by id)."""
+        if not on_device(value):
+            return value
+        buffer = self._pinned.get(key)
+        if buffer is None or buffer.shape != value.shape or buffer.dtype != value.dtype:
+            buffer = self._pinned[key] = cuda().pinned_array(value.shape, value.dtype)
+        return value.copy_to_host(buffer)
 
 
 def _to_host(value):

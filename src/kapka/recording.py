@@ -13,6 +13,8 @@ from __future__ import annotations
 import datetime as _dt
 import functools
 import os
+import queue
+import threading
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -241,6 +243,54 @@ class RecordingWriter:
                 stats.max_mean_density_error,
             ]
         f.close()
+
+
+class WriterThread:
+    """A :class:`RecordingWriter` that writes in a thread of its own, so that the next steps
+    run while a frame goes to disk (a GPU run, whose host thread mostly waits for the device,
+    hands its frames here). ``write`` returns at once unless ``depth`` frames are waiting;
+    ``close`` writes those still waiting, then closes the file; an error on the way is raised
+    by the ``write`` or ``close`` after it."""
+
+    def __init__(self, writer: RecordingWriter, depth: int = 2):
+        self.writer = writer
+        self._waiting: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None  # the failed write; none is tried after it
+        self._reported = False
+        self._thread = threading.Thread(target=self._work, name="kapka-recorder", daemon=True)
+        self._thread.start()
+
+    @property
+    def frames_written(self) -> int:
+        return self.writer.frames_written
+
+    def _work(self) -> None:
+        while (item := self._waiting.get()) is not None:
+            if self._error is None:
+                try:
+                    self.writer.write(*item)
+                except BaseException as exc:  # raised again in the simulation's thread
+                    self._error = exc
+
+    def _raise(self) -> None:
+        if self._error is not None and not self._reported:
+            self._reported = True
+            raise self._error
+
+    def write(self, frame: Frame, particles_lost: int = 0, wall_time: float = 0.0) -> None:
+        """Hand ``frame`` to the thread (its arrays must not change afterwards)."""
+        self._raise()
+        self._waiting.put((frame, particles_lost, wall_time))
+
+    def close(self, stats: RunStats | None = None) -> None:
+        """Write the waiting frames, then the final status and summary, and close the file."""
+        if self._thread.is_alive():
+            self._waiting.put(None)
+            self._thread.join()
+        try:
+            self._raise()
+        finally:
+            self.writer.close(stats)
 
 
 @dataclass

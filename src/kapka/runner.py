@@ -13,7 +13,7 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from .recording import Recording, RecordingError, RecordingWriter
+from .recording import Recording, RecordingError, RecordingWriter, WriterThread
 from .scene import Scene, SceneError
 from .simulation import Frame, RunStats, Simulation
 
@@ -53,6 +53,8 @@ def simulate(
         writer = RecordingWriter.append_to(output, scene, sim.next_frame, sim.boundary_x)
     elif output is not None:
         writer = RecordingWriter(output, scene, force=force, boundary=sim.boundary_x)
+    if writer is not None and sim.writes_behind:
+        writer = WriterThread(writer)
 
     def frame_out(frame: Frame, s: Simulation) -> None:
         if writer is not None:

@@ -179,6 +179,10 @@ class Simulation:
     """A running simulation of one scene: the particles, the loop and the checks; the
     scene's solver (``simulation.solver``) does each step's physics."""
 
+    # whether a recorder writes its frames in a thread of its own (recording.WriterThread):
+    # not on the CPU, whose steps keep both the cores and the interpreter busy
+    writes_behind = False
+
     def __init__(self, scene: Scene):
         self.scene = scene
         f = scene.fluid

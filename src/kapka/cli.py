@@ -139,6 +139,48 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_argument(
         "-o", "--output", default="report", help="report folder (default report/)"
     )
+    validate.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the cases as tasks on the Dask cluster at ADDRESS (tcp://host:8786)",
+    )
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a scene over a grid of parameters, on Dask (one recording per case)",
+        description="Run SCENE once per combination of the --vary values, as Dask tasks; "
+        "each case records to DIR/NAME.nk and DIR/summary.csv/.parquet sums them up. "
+        "Rerun the same command to run only the cases that did not complete.",
+    )
+    sweep.add_argument("scene", help="built-in scene name or path to a .toml scene file")
+    sweep.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a scene field and its values (TOML), e.g. fluid.viscosity=0.01,0.1 (repeatable)",
+    )
+    sweep.add_argument(
+        "--zip", action="store_true", help="pair the --vary lists value by value (no product)"
+    )
+    sweep.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene field in every case (repeatable)",
+    )
+    sweep.add_argument("-o", "--output", metavar="DIR", help="folder (default SCENE-sweep/)")
+    sweep.add_argument(
+        "--scheduler", metavar="ADDRESS", help="submit to the Dask cluster at ADDRESS"
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the local cluster (default: one per case up to the cores)",
+    )
+    sweep.add_argument("--quiet", action="store_true", help="no progress bars, only the table")
 
     _add_export_parsers(sub)
 
@@ -752,6 +794,8 @@ def _require_gpu() -> None:
 
 
 def cmd_validate(args) -> int:
+    from .cluster import ClusterError
+
     try:
         from .validate import run_validation
     except ImportError as exc:
@@ -762,11 +806,51 @@ def cmd_validate(args) -> int:
         _require_gpu()
     out = Path(args.output)
     log = functools.partial(print, flush=True)
-    results = run_validation(out, args.quick, log=log, device=args.device)
+    try:
+        results = run_validation(
+            out, args.quick, log=log, device=args.device, scheduler=args.scheduler
+        )
+    except ClusterError as exc:
+        raise UserError(str(exc)) from None
     for r in results:
         print(f"{r.title}: {r.line}")
     print(f"report: {out / 'report.md'}")
     return 0 if all(r.passed for r in results) else 1
+
+
+def cmd_sweep(args) -> int:
+    from .cluster import ClusterError
+    from .scene import SceneError
+    from .sweeps import SweepError, parse_vary, sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be at least 1")
+    log = functools.partial(print, file=sys.stderr, flush=True)
+    try:
+        table = sweep(
+            args.scene,
+            parse_vary(args.vary),
+            zipped=args.zip,
+            output=args.output,
+            overrides=args.overrides,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=not args.quiet,
+            log=log,
+        )
+    except (SweepError, SceneError, ClusterError) as exc:
+        raise UserError(str(exc)) from None
+    except ImportError as exc:
+        raise UserError(f"sweeps need Dask and pandas: pip install -e '.[sweep]' ({exc})") from None
+    columns = [*parse_vary(args.vary), "status", "tries", "steps", "wall_time"]
+    columns += ["max_mean_density_error"]
+    print(table[[c for c in columns if c in table]].to_string(index=False))
+    out = Path(args.output or f"{Path(args.scene).stem}-sweep")
+    print(f"summary: {out / 'summary.csv'} ({len(table)} cases)")
+    failed = table[table["status"] != "completed"]
+    for _, row in failed.iterrows():
+        print(f"{row['case']}: {row['status']}: {row['message']}")
+    return 0 if failed.empty else 1
 
 
 def cmd_bench(args) -> int:
@@ -1003,6 +1087,7 @@ COMMANDS = {
     "surface": cmd_surface,
     "render": cmd_render,
     "validate": cmd_validate,
+    "sweep": cmd_sweep,
     "bench": cmd_bench,
 }
 

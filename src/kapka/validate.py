@@ -37,6 +37,7 @@ class CaseResult:
     figure: str = ""
     table: list[str] = field(default_factory=list)
     notes: str = ""
+    log: list[str] = field(default_factory=list)  # its progress lines, run as a Dask task
 
 
 def reference_table(name: str) -> np.ndarray:
@@ -672,26 +673,66 @@ CASES = (hydrostatic, dam_break, inviscid_energy, poiseuille, droplet, solver_co
 
 
 def run_validation(
-    out: Path, quick: bool, log: Callable[[str], None] = print, device: str = "cpu"
+    out: Path,
+    quick: bool,
+    log: Callable[[str], None] = print,
+    device: str = "cpu",
+    scheduler: str | None = None,
 ) -> list[CaseResult]:
     """Run every case on ``device``, write ``out/report.md`` with its plots, return the
-    results; a case the GPU does not run yet fails with the reason."""
+    results; a case the GPU does not run yet fails with the reason. With ``scheduler`` (a
+    Dask scheduler's address) each case is a task on that cluster (kapka.cluster; ``out``
+    must be a folder its workers share), its log lines printed when it ends."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = [case.__name__ for case in CASES]
+    if scheduler is None:
+        results = [run_case(name, out, quick, device, log) for name in names]
+    else:
+        results = _on_dask(scheduler, names, out, quick, device, log)
+    write_report(results, out, quick)
+    return results
+
+
+def run_case(
+    name: str, out: Path, quick: bool, device: str, log: Callable[[str], None] | None = None
+) -> CaseResult:
+    """The validation case ``name`` (of CASES) on ``device``."""
     from .sph.targets import GpuUnavailable
 
-    out.mkdir(parents=True, exist_ok=True)
-    results = []
+    case = {c.__name__: c for c in CASES}[name]
+    title = name.replace("_", " ")
+    lines = []
+    log = log or lines.append
+    log(f"{title}...")
     token = DEVICE.set(device)
     try:
-        for case in CASES:
-            title = case.__name__.replace("_", " ")
-            log(f"{title}...")
-            try:
-                results.append(case(out, quick, log))
-            except GpuUnavailable as exc:
-                results.append(CaseResult(title.capitalize(), False, f"FAIL: {exc}"))
+        result = case(out, quick, log)
+    except GpuUnavailable as exc:
+        result = CaseResult(title.capitalize(), False, f"FAIL: {exc}")
     finally:
         DEVICE.reset(token)
-    write_report(results, out, quick)
+    result.log = lines
+    return result
+
+
+def _on_dask(scheduler, names, out, quick, device, log) -> list[CaseResult]:
+    from .cluster import RETRIES, dask_client, failure
+
+    with dask_client(scheduler) as client:
+        futures = [
+            client.submit(run_case, name, Path(out).resolve(), quick, device, retries=RETRIES)
+            for name in names
+        ]
+        results = []
+        for name, future in zip(names, futures, strict=True):
+            try:
+                result = future.result()
+            except Exception as exc:  # the case's task failed: the case fails with why
+                title = name.replace("_", " ").capitalize()
+                result = CaseResult(title, False, f"FAIL: its Dask task failed: {failure(exc)}")
+            for line in result.log:
+                log(line)
+            results.append(result)
     return results
 
 

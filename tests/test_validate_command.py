@@ -1,14 +1,30 @@
-"""kapka validate --quick: the report, its plots, and the issue's two hard assertions."""
+"""kapka validate --quick: the report, its plots, and the issue's two hard assertions; its
+cases run as tasks on a local Dask cluster of two single-threaded workers, as
+``kapka validate --scheduler ADDRESS`` runs them."""
 
 import pytest
 
 from kapka.validate import run_validation
 
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture
+def scheduler():
+    """The address of a local Dask cluster: two worker processes, one Numba thread each."""
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        env={"NUMBA_NUM_THREADS": "1"},
+        dashboard_address=None,
+    ) as cluster:
+        yield cluster.scheduler_address
+
 
 @pytest.mark.slow
-def test_quick_validation_writes_a_report_and_passes(tmp_path):
+def test_quick_validation_writes_a_report_and_passes(tmp_path, scheduler):
     lines = []
-    results = run_validation(tmp_path, quick=True, log=lines.append)
+    results = run_validation(tmp_path, quick=True, log=lines.append, scheduler=scheduler)
     report = (tmp_path / "report.md").read_text()
     for name in ("hydrostatic.png", "dam_break.png", "energy.png", "poiseuille.png", "droplet.png"):
         assert (tmp_path / name).stat().st_size > 10_000

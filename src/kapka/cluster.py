@@ -8,8 +8,9 @@ and the cores shared out among the workers' Numba thread pools (NUMBA_NUM_THREAD
 A task whose worker dies (killed, out of memory) is run once more, on a worker the nanny
 started anew or another one; if that worker dies too, the task fails with Dask's KilledWorker
 (``distributed.scheduler.allowed-failures`` = 1, set here for a local cluster; on an existing
-cluster its own configuration decides). A task that raises is retried once as well
-(``retries=1`` at submission).
+cluster its own configuration decides). A worker is given only the task it runs
+(``worker-saturation`` = 1.0), so that its death costs no other case a try. A task that
+raises is retried once as well (``retries=1`` at submission).
 """
 
 from __future__ import annotations
@@ -51,7 +52,12 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, tasks:
     distributed = _distributed()
     import dask
 
-    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+    settings = {
+        "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+        # a worker holds only the task it runs, so that its death touches no other case
+        "distributed.scheduler.worker-saturation": 1.0,
+    }
+    with dask.config.set(settings):
         if scheduler:
             try:
                 client = distributed.Client(scheduler, timeout="10s")

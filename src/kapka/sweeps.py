@@ -154,12 +154,25 @@ def run_case(case: Case, out: str) -> None:
     out = Path(out)
     if completed(case, out):
         return
+    _share_cores()
     with case.tries_path(out).open("a") as tries:
         tries.write(f"{os.getpid()}\n")
     try:
         simulate(case.scene, case.path(out), force=True)
     except SimulationBlowup:
         pass
+
+
+def _share_cores() -> None:
+    """Numba's threads as the worker's NUMBA_NUM_THREADS says (kapka.cluster). Workers of a
+    local cluster started by the ``kapka`` command ran a thread per core all the same (Numba
+    imported before the variable took effect, it seems): two of them on two cores ran a case
+    6-20x slower than one at a time, measured; with this, as fast."""
+    import numba
+
+    wanted = int(os.environ.get("NUMBA_NUM_THREADS", 0) or 0)
+    if 0 < wanted < numba.get_num_threads():
+        numba.set_num_threads(wanted)
 
 
 def tries(case: Case, out: Path) -> list[int]:
@@ -285,35 +298,38 @@ def _run_all(client, cases: list[Case], out: Path, progress: bool) -> dict[str, 
 
 class _Bars:
     """Rich progress bars on stderr: one per case (its recorded frames, read from its file
-    as it grows) and one over the cases; nothing unless ``shown``."""
+    as it grows) and one over the cases; nothing unless ``shown`` (a disabled rich Progress
+    was measured to slow the workers' runs several times over, so none is made then)."""
 
     def __init__(self, cases: list[Case], out: Path, shown: bool):
+        self.out, self.cases, self.bar = out, list(cases), None
+        if not shown:
+            return
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-        self.out, self.cases = out, list(cases)
         self.bar = Progress(
             TextColumn("{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
             console=Console(stderr=True),
-            disable=not shown,
         )
         self.total = self.bar.add_task("[bold]sweep (cases)", total=len(cases))
         self.tasks = {
             c.name: self.bar.add_task(c.name, total=frames_expected(c.scene)) for c in cases
         }
-        self.shown = shown
 
     def __enter__(self):
-        self.bar.__enter__()
+        if self.bar is not None:
+            self.bar.__enter__()
         return self
 
     def __exit__(self, *exc):
-        self.bar.__exit__(*exc)
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
 
     def update(self) -> None:
-        if not self.shown:
+        if self.bar is None:
             return
         for case in self.cases:
             try:
@@ -324,6 +340,8 @@ class _Bars:
             self.bar.update(self.tasks[case.name], completed=frames)
 
     def finish(self, case: Case) -> None:
+        if self.bar is None:
+            return
         self.cases.remove(case)
         self.bar.update(self.tasks[case.name], completed=frames_expected(case.scene))
         self.bar.advance(self.total)

@@ -16,7 +16,11 @@ from kapka.sweeps import Case, combinations, parse_vary, tries
 pytest.importorskip("distributed")
 
 VARY = {"fluid.viscosity": [0.01, 0.02], "fluid.stiffness": [3.92e5, 2e5]}
-SHORT = {"simulation.duration": 0.05}  # 2 frames of the 2D hydrostatic column (800 particles)
+# 2 frames of the 2D hydrostatic column (800 particles, 0.4 m deep), its surface probed
+SHORT = {
+    "simulation.duration": 0.05,
+    "probes": [{"kind": "height", "at": [0.1, 0.0], "name": "surface"}],
+}
 
 
 def test_vary_lists_parse_as_toml_values_and_combine():
@@ -47,6 +51,8 @@ def test_a_2x2_sweep_of_the_2d_hydrostatic_column_and_its_rerun(tmp_path):
     # the speed of sound sets the step: the stiffer column takes more steps
     steps = table.groupby("fluid.stiffness")["steps"].first()
     assert steps[3.92e5] > steps[2e5]
+    for stat in ("mean", "min", "max"):  # the probe's statistics over the frames
+        assert table[f"surface {stat}"].between(0.38, 0.42).all()
     pids = {pid for case in table["case"] for pid in _pids(out, case)}
     assert os.getpid() not in pids  # run by the cluster's worker processes
     saved = pd.read_parquet(out / "summary.parquet")
@@ -100,6 +106,7 @@ def test_a_killed_worker_loses_only_its_case(tmp_path):
     assert table.loc[b, "status"] == "failed" and table.loc[b, "tries"] == 2
     assert "its worker died twice" in table.loc[b, "message"]
     assert table.loc[c, "status"] == "completed" and table.loc[c, "tries"] == 1
+    assert (out / "summary.png").stat().st_size > 10_000  # one numeric parameter: a plot
     with kapka.Recording.open(out / f"{a}.nk") as rec:
         assert rec.frame_count == 46 and np.isfinite(rec.frame(-1).position).all()
 

@@ -10,6 +10,7 @@ from numba import types as nt
 from numba.cuda import compile_ptx
 
 import kapka
+from kapka import inlets
 from kapka.simulation import Simulation
 from kapka.sph import array_ops, gpu_grid, gpu_reductions, grid, periodic, targets
 
@@ -50,7 +51,7 @@ def loops_of_a_step(overrides: dict) -> dict:
 def device_only_loops() -> list:
     """The two-target loops that only a GPU run calls (its host runs NumPy instead)."""
     f32, f64, i32, i64 = nt.float32[::1], nt.float64[::1], nt.int32[::1], nt.int64[::1]
-    vec = nt.float32[:, ::1]
+    vec, u8 = nt.float32[:, ::1], nt.uint8[::1]
     s = nt.float64
     return [
         (grid.gather_values, (i32, i64, i32)),
@@ -65,6 +66,12 @@ def device_only_loops() -> list:
         (array_ops._zero_where_below, (f32, f32, s)),
         (array_ops._positive_sum, (f32,)),
         (array_ops._positive_sum, (f64,)),
+        (grid.gather_values, (f64, i64, f64)),  # release times follow the sort
+        (grid.gather_rows, (vec, i64, vec)),  # the held particles
+        (inlets.outlet_flags, (vec, nt.float64[:, :, ::1], u8, u8)),
+        (inlets.released_in, (f64, s, s, u8)),
+        (inlets.flagged_energy, (vec, vec, u8, s, f64, f64)),
+        (inlets.move_held, (vec, vec, i64, vec, vec, s)),
     ]
 
 

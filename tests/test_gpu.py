@@ -143,6 +143,31 @@ def test_a_periodic_channel_follows_the_cpu_run(solver):
     assert (a.position[:, 0] < 6e-4).all() and (b.position[:, 0] < 6e-4).all()
 
 
+# a jet at 50 m/s into a tank whose outlet takes the lower corner of a small block at once:
+# within a few steps layers are emitted, held, moved and let go, and particles leave
+INFLOW = {
+    "simulation.duration": 0.1,
+    "container.max": [0.4, 0.3, 0.2],
+    "fluid.particle_radius": 0.02,
+    "blocks.0.min": [0.04, 0.04, 0.04],
+    "blocks.0.count": [3, 3, 3],
+    "inlets": [{"centre": [0.3, 0.15, 0.1], "width": 0.08, "velocity": [-50.0, 0.0, 0.0]}],
+    "outlets": [{"min": [0.0, 0.0, 0.0], "max": [0.1, 0.1, 0.2]}],
+}
+
+
+@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
+def test_inlets_and_outlets_follow_the_cpu_run(solver):
+    scene = kapka.load_scene("cube", INFLOW | {"simulation.solver": solver})
+    a, b = follow(scene, ROUND_OFF, steps=6)
+    cpu = Simulation(scene)  # what the steps did, so that the comparison covers it
+    cpu.compute_initial_density()
+    for _ in range(6):
+        cpu.step()
+    assert cpu.stats.particles_out > 0 and cpu.stats.particles_in > 0
+    assert cpu.inflow_energy > 0 and (cpu.release > cpu.time).any()
+
+
 def follow(scene, tolerance: float, steps: int):
     """Run ``scene`` on the CPU and the GPU for ``steps`` steps, compare every step's length
     and iterations and the end's fields, warm start and energy; returns both last frames."""
@@ -158,8 +183,8 @@ def follow(scene, tolerance: float, steps: int):
     assert np.abs(a.position - b.position).max() <= tolerance * diameter
     assert np.abs(a.velocity - b.velocity).max() <= tolerance * max(np.abs(a.velocity).max(), 1e-9)
     assert np.abs(a.density - b.density).max() <= tolerance * scene.fluid.rest_density
-    head = scene.fluid.rest_density * 9.81 * 0.3
-    assert np.abs(a.pressure - b.pressure).max() <= tolerance * head
+    scale = max(scene.fluid.rest_density * 9.81 * 0.3, np.abs(a.pressure).max())  # a head
+    assert np.abs(a.pressure - b.pressure).max() <= tolerance * scale
     # the warm start followed the particles on the GPU: an iterative solve's result, stopped
     # at the solver's tolerance, it agrees to about 1% of its largest value in the channel,
     # not to round-off; a warm start left behind by the sort would be off by its whole size
@@ -170,6 +195,10 @@ def follow(scene, tolerance: float, steps: int):
     cpu.check_energy(), gpu.check_energy()  # the budget's start, then its value now
     assert gpu.energy() == pytest.approx(cpu.energy(), rel=max(tolerance, 1e-6))
     assert gpu.body_work == pytest.approx(cpu.body_work, rel=max(tolerance, 1e-9), abs=1e-30)
+    for name in ("particles_in", "particles_out", "particles_lost"):
+        assert getattr(gpu.stats, name) == getattr(cpu.stats, name)
+    for name in ("inflow_energy", "outflow_energy"):
+        assert getattr(gpu, name) == pytest.approx(getattr(cpu, name), rel=max(tolerance, 1e-9))
     return a, b
 
 
@@ -284,11 +313,10 @@ def test_the_gui_and_the_cli_refuse_the_same_scenes_for_the_gpu():
         assert message.startswith(f"--device cuda does not run {named} yet"), message
     wcsph = {"simulation.solver": "wcsph"}
     assert "rigid bodies" in gpu_refusal(kapka.load_scene("float", wcsph))
-    assert "inlets and outlets" in gpu_refusal(kapka.load_scene("pour", wcsph))
     accepted = {name for name in builtin_scenes() if not gpu_refusal(kapka.load_scene(name))}
     assert accepted == {  # as the manual lists them
         "cube", "dam_break", "dam_break_2d", "dam_break_box", "dam_break_obstacle", "droplet",
-        "hydrostatic", "poiseuille_2d",
+        "hydrostatic", "poiseuille_2d", "pour",
     }  # fmt: skip
     cylinder = [{"mesh": "cylinder", "scale": 0.05, "translate": [0.2, 0.1, 0.1]}]
     assert "mesh walls" in gpu_refusal(kapka.load_scene("cube", TANK | {"obstacles": cylinder}))

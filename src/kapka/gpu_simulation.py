@@ -10,9 +10,11 @@ back to the host once per output frame (into pinned buffers, reused from frame t
 the energy budget, the probes and the recorder, which writes it in a thread of its own while
 the next steps run (recording.WriterThread).
 
-What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension and periodic
-axes, with the density-map walls of the container and its box obstacles. A scene with
-anything else is refused with one line before anything runs (:func:`gpu_problem`).
+What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension, periodic
+axes, inlets and outlets (their layers made on the host, appended, held, let go and taken on
+the device: kapka.inlets' loops), with the density-map walls of the container and its box
+obstacles. A scene with anything else is refused with one line before anything runs
+(:func:`gpu_problem`).
 """
 
 from __future__ import annotations
@@ -20,16 +22,18 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import math
 
 import numpy as np
 
+from .inlets import flagged_energy, move_held, outlet_boxes, outlet_flags, released_in
 from .scene import Scene
 from .simulation import Simulation
 from .sph.grid import gather_rows, gather_values
-from .sph.targets import GpuUnavailable, cuda, on_device
+from .sph.targets import GpuUnavailable, cuda, flatnonzero, on_device
 
 GPU_SOLVERS = ("wcsph", "dfsph", "iisph")
-PARTICLE_ARRAYS = ("x", "v", "a", "rho", "p", "ids")
+PARTICLE_ARRAYS = ("x", "v", "a", "rho", "p", "ids", "release")
 
 
 def gpu_problem(scene: Scene) -> str | None:
@@ -39,14 +43,13 @@ def gpu_problem(scene: Scene) -> str | None:
         (scene.walls.method == "koschier2017", f"walls.method = {scene.walls.method}"),
         (scene.container.mesh is None and not scene.solid_meshes, "mesh walls"),
         (not scene.bodies, "rigid bodies"),
-        (not scene.inlets and not scene.outlets, "inlets and outlets"),
     )
     for fine, what in checks:
         if not fine:
             supported = ", ".join(GPU_SOLVERS)
             return (
                 f"--device cuda does not run {what} yet (the GPU runs {supported} with the "
-                "density-map walls of box containers and obstacles)"
+                "density-map walls of box containers and obstacles, inlets and outlets)"
             )
     return None
 
@@ -85,6 +88,10 @@ class GpuSimulation(Simulation):
         self._host_step = -1
         self._setting_up = False
         self._host_tension = 0.0
+        if scene.outlets:
+            self._outlets = _to_device(outlet_boxes(scene))
+        self._gravity = _to_device(self.head_gravity.astype(np.float64))
+        self._floor = _to_device(np.asarray(self.floor, np.float64))
 
     def _send(self) -> None:
         """The particle arrays and the solver's per-particle arrays to the device."""
@@ -126,31 +133,88 @@ class GpuSimulation(Simulation):
             return super().find_neighbours()
         cu = cuda()
         self.stats.wall_crossings += self.particles_in_solids()
+        if self.scene.outlets:
+            self._outflow()
         n = self.x.shape[0]
         inside, order, start = self.gpu_search.sort(self.x)
         if inside < n:
             self.stats.particles_lost += n - inside
             self._check_lost()
         order = order[:inside]
-        # as on the CPU: positions, velocities and ids follow the sort; the other arrays are
-        # computed anew every step and only keep the particles' number
-        x, v, ids = (cu.device_array_like(values[:inside]) for values in (self.x, self.v, self.ids))
-        gather_rows(self.x, order, x)
-        gather_rows(self.v, order, v)
-        gather_values(self.ids, order, ids)
-        self.x, self.v, self.ids = x, v, ids
+        # as on the CPU: positions, velocities, ids and release times follow the sort; the
+        # other arrays are computed anew every step and only keep the particles' number
+        self.x, self.v = (_gathered(values, order) for values in (self.x, self.v))
+        self.ids, self.release = (_gathered(values, order) for values in (self.ids, self.release))
         for name in self.solver.carried:  # the solver's warm start follows too
             values = getattr(self.solver, name)
             if values.shape[0] == n:
-                carried = cu.device_array(inside, values.dtype)
-                gather_values(values, order, carried)
-                setattr(self.solver, name, carried)
+                setattr(self.solver, name, _gathered(values, order))
         if inside < n:
             self.a = cu.device_array((inside, 3), np.float32)
             self.rho, self.p = (cu.device_array(inside, np.float32) for _ in range(2))
-            self.release = np.zeros(inside)
         self.nbr, self.count = self.gpu_search.neighbours(self.x, start, _queries(inside))
         self.boundary.find_neighbours(self.x)
+
+    def _outflow(self) -> None:
+        """The CPU's (Simulation._outflow), on the device: flag, count, add up, compact;
+        on the host while setting up."""
+        if self._setting_up:
+            return super()._outflow()
+        keep, taken = (cuda().device_array(self.x.shape[0], np.uint8) for _ in range(2))
+        count = outlet_flags(self.x, self._outlets, keep, taken)
+        if count:
+            self.stats.particles_out += count
+            self.outflow_energy += self._energy_of(taken)
+            self._keep_flagged(keep)
+
+    def _energy_of(self, flags) -> float:
+        mass = self.material.mass
+        return flagged_energy(self.x, self.v, flags, mass, self._gravity, self._floor)
+
+    def _keep_flagged(self, keep) -> None:
+        """Only the particles of the device mask ``keep`` (the solver's carried arrays too)."""
+        n, order = keep.shape[0], flatnonzero(keep)
+        for name in PARTICLE_ARRAYS:
+            setattr(self, name, _gathered(getattr(self, name), order))
+        for name in self.solver.carried:
+            values = getattr(self.solver, name)
+            if values.shape[0] == n:
+                setattr(self.solver, name, _gathered(values, order))
+
+    def _held(self) -> tuple:
+        flags = cuda().device_array(self.x.shape[0], np.uint8)
+        released_in(self.release, self.time, math.inf, flags)
+        index = flatnonzero(flags)
+        return index, _gathered(self.x, index), _gathered(self.v, index)
+
+    def _move_held(self, held: tuple, dt: float) -> None:
+        move_held(self.x, self.v, *held, dt)
+
+    def _release(self, since: float) -> None:
+        flags = cuda().device_array(self.x.shape[0], np.uint8)
+        if released_in(self.release, since, self.time, flags):
+            self.inflow_energy += self._energy_of(flags)
+
+    def _append(self, x: np.ndarray, v: np.ndarray, release: np.ndarray) -> None:
+        """The CPU's (Simulation._append): the new particles made on the host, appended on
+        the device."""
+        m, mat = x.shape[0], self.material
+        new = {
+            "x": x,
+            "v": v,
+            "release": release,
+            "ids": np.arange(self.next_id, self.next_id + m, dtype=np.int32),
+            "a": np.zeros((m, 3), np.float32),
+            "rho": np.full(m, mat.rest_density, np.float32),
+            "p": np.zeros(m, np.float32),
+        }
+        n = self.x.shape[0]
+        for name in PARTICLE_ARRAYS:
+            setattr(self, name, _grown(getattr(self, name), new[name]))
+        for name in self.solver.carried:
+            values = getattr(self.solver, name)
+            if values.shape[0] == n:
+                setattr(self.solver, name, _grown(values, np.zeros(m, values.dtype)))
 
     def compression(self) -> tuple[float, float]:
         from .sph.gpu_reductions import compression
@@ -213,6 +277,23 @@ class GpuSimulation(Simulation):
         if buffer is None or buffer.shape != value.shape or buffer.dtype != value.dtype:
             buffer = self._pinned[key] = cuda().pinned_array(value.shape, value.dtype)
         return value.copy_to_host(buffer)
+
+
+def _gathered(values, order):
+    """values[order] of a device array, on the device."""
+    out = cuda().device_array((order.shape[0], *values.shape[1:]), values.dtype)
+    (gather_rows if values.ndim == 2 else gather_values)(values, order, out)
+    return out
+
+
+def _grown(values, more: np.ndarray):
+    """The device array ``values`` with the host rows ``more`` after its own."""
+    n = values.shape[0]
+    out = cuda().device_array((n + more.shape[0], *more.shape[1:]), more.dtype)
+    if n:
+        out[:n].copy_to_device(values)
+    out[n:].copy_to_device(np.ascontiguousarray(more))
+    return out
 
 
 def _to_host(value):

@@ -16,6 +16,10 @@ lattice); the mass flow rate is rho0 Q V / D^d, V the particles' volume
 
 An outlet is a box: a particle whose centre lies inside it at the start of a step leaves the
 run, counted as ``particles_out`` apart from the particles lost through walls.
+
+The loops at the end are a GPU run's bookkeeping of both (kapka.gpu_simulation; the CPU's
+is NumPy's, in kapka.simulation): which particles an outlet takes, which an inlet holds or
+lets go of, their energy, and the held ones' motion.
 """
 
 from __future__ import annotations
@@ -24,9 +28,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from .scene import Scene
 from .sph.boundary.sampling import inside_box
+from .sph.targets import two_targets
 
 
 @dataclass
@@ -121,3 +127,93 @@ def in_outlets(x: np.ndarray, scene: Scene) -> np.ndarray:
     for box in scene.outlets:
         inside |= inside_box(x, box.min, box.max)
     return inside
+
+
+def outlet_boxes(scene: Scene) -> np.ndarray:
+    """The outlets as their corners (k, 2, 3); a 2D box spans every z."""
+    boxes = np.empty((len(scene.outlets), 2, 3))
+    boxes[:, 0], boxes[:, 1] = -np.inf, np.inf
+    for k, box in enumerate(scene.outlets):
+        boxes[k, 0, : scene.dimension], boxes[k, 1, : scene.dimension] = box.min, box.max
+    return boxes
+
+
+@njit(cache=True, inline="always")
+def outlet_flags_of(i, x, boxes, keep, taken):
+    """taken[i] = 1 if particle i lies inside an outlet box (as :func:`in_outlets`), else 0,
+    keep[i] the opposite; returns taken[i]."""
+    taken[i] = 0
+    for k in range(boxes.shape[0]):
+        inside = True
+        for a in range(3):
+            inside = inside and boxes[k, 0, a] < x[i, a] < boxes[k, 1, a]
+        if inside:
+            taken[i] = 1
+    keep[i] = 1 - taken[i]
+    return taken[i]
+
+
+@two_targets(outlet_flags_of, total="int64")
+@njit(cache=True, parallel=True)
+def outlet_flags(x, boxes, keep, taken):
+    """:func:`outlet_flags_of` of every particle; the number the outlets take."""
+    count = 0
+    for i in prange(x.shape[0]):
+        count += outlet_flags_of(i, x, boxes, keep, taken)
+    return count
+
+
+@njit(cache=True, inline="always")
+def released_in_of(i, release, since, until, flags):
+    """flags[i] = 1 if particle i's release time lies in (since, until]; returns it."""
+    flags[i] = 1 if since < release[i] <= until else 0
+    return flags[i]
+
+
+@two_targets(released_in_of, total="int64")
+@njit(cache=True, parallel=True)
+def released_in(release, since, until, flags):
+    """:func:`released_in_of` of every particle; how many are flagged."""
+    count = 0
+    for i in prange(release.shape[0]):
+        count += released_in_of(i, release, since, until, flags)
+    return count
+
+
+@njit(cache=True, inline="always")
+def flagged_energy_of(i, x, v, flags, mass, gravity, floor):
+    """Kinetic plus gravitational energy (J) of particle i if flagged (as
+    kapka.simulation.mechanical_energy: in float64, the potential from ``floor``)."""
+    if flags[i] == 0:
+        return 0.0
+    energy = 0.0
+    for a in range(3):
+        energy += 0.5 * mass * float(v[i, a]) ** 2 - mass * (float(x[i, a]) - floor[a]) * gravity[a]
+    return energy
+
+
+@two_targets(flagged_energy_of, total="float64")
+@njit(cache=True, parallel=True)
+def flagged_energy(x, v, flags, mass, gravity, floor):
+    """The energy of the flagged particles (:func:`flagged_energy_of`)."""
+    energy = 0.0
+    for i in prange(x.shape[0]):
+        energy += flagged_energy_of(i, x, v, flags, mass, gravity, floor)
+    return energy
+
+
+@njit(cache=True, inline="always")
+def move_held_of(i, x, v, held, x_held, v_held, dt):
+    """Held particle held[i] at x_held[i] + dt v_held[i] (in float32, as NumPy computes it),
+    its velocity v_held[i]."""
+    for a in range(3):
+        x[held[i], a] = x_held[i, a] + np.float32(dt) * v_held[i, a]
+        v[held[i], a] = v_held[i, a]
+
+
+@two_targets(move_held_of, trips=lambda x, v, held, *rest: held.shape[0])
+@njit(cache=True, parallel=True)
+def move_held(x, v, held, x_held, v_held, dt):
+    """:func:`move_held_of` of every held particle."""
+    for i in prange(held.shape[0]):
+        move_held_of(i, x, v, held, x_held, v_held, dt)

@@ -320,13 +320,7 @@ class Simulation:
         carried arrays follow) and find the fluid and wall neighbours of every particle."""
         self.stats.wall_crossings += self.particles_in_solids()
         if self.scene.outlets:
-            out = in_outlets(self.x, self.scene)
-            if out.any():
-                self.stats.particles_out += int(out.sum())
-                self.outflow_energy += mechanical_energy(
-                    self.x[out], self.v[out], self.material.mass, self.head_gravity, self.floor
-                )
-                self._keep(~out)
+            self._outflow()
         inside, order, start = self.fluid_search.sort(self.x)
         if not inside.all():
             self.stats.particles_lost += int((~inside).sum())
@@ -344,6 +338,16 @@ class Simulation:
                 setattr(self.solver, name, values[order])
         self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
         self.boundary.find_neighbours(self.x)
+
+    def _outflow(self) -> None:
+        """Remove the particles inside an outlet, counting them and their energy as gone."""
+        out = in_outlets(self.x, self.scene)
+        if out.any():
+            self.stats.particles_out += int(out.sum())
+            self.outflow_energy += mechanical_energy(
+                self.x[out], self.v[out], self.material.mass, self.head_gravity, self.floor
+            )
+            self._keep(~out)
 
     def _clear_of_meshes(self, distance: float) -> None:
         """Remove the fluid particles closer than ``distance`` to a mesh's surface."""
@@ -406,7 +410,15 @@ class Simulation:
             return
         x = np.concatenate(new_x).astype(np.float32)
         v = np.concatenate(new_v).astype(np.float32)
-        self.release = np.concatenate([self.release, *release])
+        self._append(x, v, np.concatenate(release))
+        self.next_id += x.shape[0]
+        self.stats.particles_in += x.shape[0]
+
+    def _append(self, x: np.ndarray, v: np.ndarray, release: np.ndarray) -> None:
+        """Append new particles (positions, velocities, release times) numbered from
+        next_id, at rest density and zero pressure; the solver's carried arrays grow with
+        zeros."""
+        self.release = np.concatenate([self.release, release])
         m, mat = x.shape[0], self.material
         self.x, self.v = np.concatenate([self.x, x]), np.concatenate([self.v, v])
         self.ids = np.concatenate(
@@ -419,8 +431,16 @@ class Simulation:
             values = getattr(self.solver, name)
             if values.shape[0] == self.particle_count - m:
                 setattr(self.solver, name, np.concatenate([values, np.zeros(m, values.dtype)]))
-        self.next_id += m
-        self.stats.particles_in += m
+
+    def _held(self) -> tuple:
+        """The particles the inlets still hold: (indices, positions, velocities) now."""
+        held = np.nonzero(self.release > self.time)[0]
+        return held, self.x[held], self.v[held]
+
+    def _move_held(self, held: tuple, dt: float) -> None:
+        """The held particles (:meth:`_held`, before the step) moved on at their velocity."""
+        index, x, v = held
+        self.x[index], self.v[index] = x + dt * v, v
 
     def _release(self, since: float) -> None:
         """Count the energy of the particles their inlets let go of in (since, now] as
@@ -450,15 +470,14 @@ class Simulation:
         self.phase("neighbours", t0)
         mat = self.material.with_gravity(self.gravity_at(self.time))
         if self.openings:  # the inlets' layers move on their own (kapka.inlets)
-            held = np.nonzero(self.release > self.time)[0]
-            x_held, v_held = self.x[held], self.v[held]
+            held = self._held()
         if self.bodies:
             x_start, v_start = self.x.copy(), self.v.copy()
         dt = self.solver.step(mat, max_dt)
         if self.bodies:
             self._move_bodies(x_start, v_start, dt, mat)
         if self.openings:
-            self.x[held], self.v[held] = x_held + dt * v_held, v_held
+            self._move_held(held, dt)
         self.stats.wall_contacts += self.boundary.keep_inside(self.x, self.v)
         if self.material.periodic:  # back through the opposite face; gravity's work along it
             wrap_positions(self.x, self.box_min, self.period)

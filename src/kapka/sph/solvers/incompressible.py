@@ -32,10 +32,13 @@ class IncompressibleSolver(Solver):
         return settings.max_error
 
     def speed_limit(self) -> tuple[float, str]:
-        """No speed of sound bounds an incompressible flow: ten times the fastest start plus a
-        fall through the container, sqrt(v0^2 + 2 |g| H), and at least 10 m/s."""
+        """No speed of sound bounds an incompressible flow: ten times the fastest start (of a
+        block or an inlet's jet) plus a fall through the container, sqrt(v0^2 + 2 |g| H), and
+        at least 10 m/s."""
         scene = self.sim.scene
-        v0 = max((math.hypot(*b.velocity) for b in scene.blocks if b.velocity), default=0.0)
+        starts = [b.velocity for b in scene.blocks if b.velocity]
+        starts += [inlet.velocity for inlet in scene.inlets]
+        v0 = max((math.hypot(*velocity) for velocity in starts), default=0.0)
         fall = 2.0 * scene.gravity_size * scene.fall_height()
         limit = 10.0 * max(math.sqrt(v0**2 + fall), 1.0)
         return limit, "ten times what a fall through the container reaches"

@@ -13,6 +13,7 @@ import kapka
 from kapka import inlets
 from kapka.simulation import Simulation
 from kapka.sph import array_ops, gpu_grid, gpu_reductions, grid, periodic, targets
+from kapka.sph.boundary import combined
 
 CC = (9, 0)
 
@@ -35,6 +36,7 @@ def loops_of_a_step(overrides: dict) -> dict:
             {"fluid.surface_tension": 0.07, "fluid.surface_tension_model": model}
             for model in ("akinci2013", "becker2007")
         ]
+        runs += [{"walls.method": "akinci2012"}]  # the boundary particles' loops
         scenes = [("cube", overrides | run) for run in runs] + [("poiseuille_2d", {})]
         for name, scene_overrides in scenes:
             sim = Simulation(kapka.load_scene(name, scene_overrides))
@@ -72,6 +74,12 @@ def device_only_loops() -> list:
         (inlets.released_in, (f64, s, s, u8)),
         (inlets.flagged_energy, (vec, vec, u8, s, f64, f64)),
         (inlets.move_held, (vec, vec, i64, vec, vec, s)),
+        (grid.gather_values, (nt.boolean[::1], i64, u8)),  # the cells within the walls' reach
+        (combined.add_values, (i32, i32)),  # density map + mesh particles
+        (combined.zero_values_at, (f64, i64)),
+        (combined.zero_rows_at, (nt.float64[:, ::1], i64)),
+        (combined.add_values_at, (f64, f64, i64)),
+        (combined.add_rows_at, (nt.float64[:, ::1], nt.float64[:, ::1], i64)),
     ]
 
 

@@ -143,6 +143,24 @@ def test_a_periodic_channel_follows_the_cpu_run(solver):
     assert (a.position[:, 0] < 6e-4).all() and (b.position[:, 0] < 6e-4).all()
 
 
+CYLINDER = [{"mesh": "cylinder", "scale": 0.5, "translate": [0.17, 0.0, 0.1]}]  # 6 particles
+
+
+@pytest.mark.parametrize(
+    ("solver", "walls"),
+    [("wcsph", {"walls.method": "akinci2012"}), ("dfsph", {"obstacles": CYLINDER})],
+)
+def test_boundary_particles_follow_the_cpu_run(solver, walls):
+    """Akinci 2012 walls, and a mesh obstacle's particles beside the density map's box
+    walls (kapka.sph.boundary.combined)."""
+    scene = kapka.load_scene("cube", TANK | {"simulation.solver": solver} | walls)
+    a, b = follow(scene, ROUND_OFF, steps=3)
+    sim = Simulation(scene)
+    sim.compute_initial_density()
+    particles = getattr(sim.boundary, "parts", (sim.boundary,))[-1]  # Akinci's
+    assert particles.x.shape[0] > 0 and particles.near.shape[0] > 0  # in the fluid's reach
+
+
 # a jet at 50 m/s into a tank whose outlet takes the lower corner of a small block at once:
 # within a few steps layers are emitted, held, moved and let go, and particles leave
 INFLOW = {
@@ -238,14 +256,12 @@ def test_frames_come_back_through_reused_pinned_buffers_without_aliasing_them():
 def test_a_scene_the_gpu_cannot_run_yet_is_refused_in_one_line(tmp_path):
     result = kapka_cli(
         "simulate",
-        "dam_break_2d",
+        "float",
         "--device",
         "cuda",
-        "--set",
-        "walls.method=akinci2012",
         cwd=tmp_path,
     )
-    assert_one_line_error(result, "--device cuda does not run walls.method = akinci2012")
+    assert_one_line_error(result, "--device cuda does not run rigid bodies yet")
     assert not (tmp_path / "simulation.nk").exists()
 
 
@@ -308,15 +324,10 @@ def test_the_gui_and_the_cli_refuse_the_same_scenes_for_the_gpu():
     from kapka.gpu_simulation import gpu_refusal
 
     assert gpu_refusal(kapka.load_scene("cube", TANK)) is None
-    for overrides, named in (({"walls.method": "akinci2012"}, "walls.method = akinci2012"),):
-        message = gpu_refusal(kapka.load_scene("cube", TANK | overrides))
-        assert message.startswith(f"--device cuda does not run {named} yet"), message
-    wcsph = {"simulation.solver": "wcsph"}
-    assert "rigid bodies" in gpu_refusal(kapka.load_scene("float", wcsph))
+    message = gpu_refusal(kapka.load_scene("float", {"simulation.solver": "wcsph"}))
+    assert message.startswith("--device cuda does not run rigid bodies yet"), message
     accepted = {name for name in builtin_scenes() if not gpu_refusal(kapka.load_scene(name))}
     assert accepted == {  # as the manual lists them
         "cube", "dam_break", "dam_break_2d", "dam_break_box", "dam_break_obstacle", "droplet",
-        "hydrostatic", "poiseuille_2d", "pour",
+        "hydrostatic", "poiseuille_2d", "pour", "ramp",
     }  # fmt: skip
-    cylinder = [{"mesh": "cylinder", "scale": 0.05, "translate": [0.2, 0.1, 0.1]}]
-    assert "mesh walls" in gpu_refusal(kapka.load_scene("cube", TANK | {"obstacles": cylinder}))

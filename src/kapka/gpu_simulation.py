@@ -12,9 +12,10 @@ the next steps run (recording.WriterThread).
 
 What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension, periodic
 axes, inlets and outlets (their layers made on the host, appended, held, let go and taken on
-the device: kapka.inlets' loops), with the density-map walls of the container and its box
-obstacles. A scene with anything else is refused with one line before anything runs
-(:func:`gpu_problem`).
+the device: kapka.inlets' loops), both wall methods and mesh walls (the boundary particles
+sorted once into the GPU's grid; a density map and mesh particles added up by
+kapka.sph.boundary.combined's loops). A scene with rigid bodies is refused with one line
+before anything runs (:func:`gpu_problem`).
 """
 
 from __future__ import annotations
@@ -40,16 +41,14 @@ def gpu_problem(scene: Scene) -> str | None:
     """Why ``scene`` cannot run on the GPU yet, or None."""
     checks = (
         (scene.simulation.solver in GPU_SOLVERS, f"simulation.solver = {scene.simulation.solver}"),
-        (scene.walls.method == "koschier2017", f"walls.method = {scene.walls.method}"),
-        (scene.container.mesh is None and not scene.solid_meshes, "mesh walls"),
         (not scene.bodies, "rigid bodies"),
     )
     for fine, what in checks:
         if not fine:
             supported = ", ".join(GPU_SOLVERS)
             return (
-                f"--device cuda does not run {what} yet (the GPU runs {supported} with the "
-                "density-map walls of box containers and obstacles, inlets and outlets)"
+                f"--device cuda does not run {what} yet (the GPU runs {supported} with "
+                "either wall method, mesh walls, inlets and outlets)"
             )
     return None
 
@@ -79,10 +78,9 @@ class GpuSimulation(Simulation):
         self.gpu_search = GpuNeighbourSearch(self.geometry, self.h, period=self.period)
         self._send()
         self._solids = tuple(_to_device(value) for value in self._solids)
-        self._host_boundary = copy.copy(self.boundary)  # for the set-up on the host
-        for name, value in vars(self.boundary).items():
-            if name != "x":  # the boundary's own particles stay with the recorder
-                setattr(self.boundary, name, _to_device(value))
+        self._boundary_x = self.boundary.x  # for the recorder
+        self._host_boundary = _host_copy(self.boundary)  # for the set-up on the host
+        _boundary_to_device(self.boundary)
         self._host: dict = {}  # the host copy of the state at self._host_step
         self._pinned: dict = {}  # the page-locked buffers it is copied into
         self._host_step = -1
@@ -92,6 +90,10 @@ class GpuSimulation(Simulation):
             self._outlets = _to_device(outlet_boxes(scene))
         self._gravity = _to_device(self.head_gravity.astype(np.float64))
         self._floor = _to_device(np.asarray(self.floor, np.float64))
+
+    @property
+    def boundary_x(self) -> np.ndarray:
+        return self._boundary_x
 
     def _send(self) -> None:
         """The particle arrays and the solver's per-particle arrays to the device."""
@@ -277,6 +279,22 @@ class GpuSimulation(Simulation):
         if buffer is None or buffer.shape != value.shape or buffer.dtype != value.dtype:
             buffer = self._pinned[key] = cuda().pinned_array(value.shape, value.dtype)
         return value.copy_to_host(buffer)
+
+
+def _host_copy(boundary):
+    """A copy of ``boundary`` (and of its parts) whose arrays stay on the host."""
+    out = copy.copy(boundary)
+    if hasattr(boundary, "parts"):
+        out.parts = tuple(_host_copy(part) for part in boundary.parts)
+    return out
+
+
+def _boundary_to_device(boundary) -> None:
+    """The boundary's arrays (and its parts') as device arrays, in place."""
+    for name, value in vars(boundary).items():
+        setattr(boundary, name, _to_device(value))
+    for part in getattr(boundary, "parts", ()):
+        _boundary_to_device(part)
 
 
 def _gathered(values, order):

@@ -180,9 +180,9 @@ class GpuNeighbourSearch:
         self.h = h
         self.capacity = capacity
         cells = domain.cell_count
-        self._origin = cu.to_device(np.asarray(domain.origin, np.float64))
-        self._dims = cu.to_device(np.asarray(domain.dims, np.int64))
-        self._inv_cell = 1.0 / domain.cell_size
+        self.origin = cu.to_device(np.asarray(domain.origin, np.float64))
+        self.dims = cu.to_device(np.asarray(domain.dims, np.int64))
+        self.inv_cell = 1.0 / domain.cell_size
         self._counts = cu.device_array(cells + 2, np.int64)  # the cells, OUTSIDE's, the end
         self._fill = cu.device_array(cells + 1, np.int64)
         self._nbr = None
@@ -193,7 +193,7 @@ class GpuNeighbourSearch:
         cu = cuda()
         n = x.shape[0]
         cells = cu.device_array(n, np.int64)
-        cell_indices(x, self._origin, self._inv_cell, self._dims, cells)
+        cell_indices(x, self.origin, self.inv_cell, self.dims, cells)
         last = self.geometry.cell_count
         zero[blocks(last + 2), THREADS](self._counts)
         zero[blocks(last + 1), THREADS](self._fill)
@@ -205,17 +205,22 @@ class GpuNeighbourSearch:
         inside = int(self._counts[last : last + 1].copy_to_host()[0])
         return inside, order, self._counts[: last + 1]
 
-    def neighbours(self, x, cell_start, queries) -> tuple[object, object]:
-        """(nbr, count) of the sorted points x among themselves (grown until every list
-        fits, as on the CPU); valid until the next call."""
+    def neighbours(self, x, cell_start, queries, points=None) -> tuple[object, object]:
+        """(nbr, count) of the points ``queries`` of x (indices) among the sorted points
+        x, or among ``points`` sorted into the same grid (the boundary's; then every other
+        point of x gets count 0), grown until every list fits, as on the CPU; valid until
+        the next call."""
         cu = cuda()
         n = x.shape[0]
         count = cu.device_array(n, np.int32)
+        if points is not None:
+            zero[blocks(n), THREADS](count)
         while True:
             if self._nbr is None or self._nbr.shape[0] < n or self._nbr.shape[1] != self.capacity:
                 self._nbr = cu.device_array((max(n, 1), self.capacity), np.int32)
             nbr = self._nbr[:n]
-            grid = (x, queries, x, cell_start, self._origin, self._inv_cell, self._dims, self.h)
+            among = x if points is None else points
+            grid = (x, queries, among, cell_start, self.origin, self.inv_cell, self.dims, self.h)
             if self._period is None:
                 build_neighbour_lists(*grid, nbr, count)
             else:

@@ -21,12 +21,22 @@ makes that flat-wall density exact, the boundary contribution scaling gamma of G
 2019 / Band et al. 2018 computed rather than chosen.
 """
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
-from ..grid import GridGeometry, NeighbourSearch, cell_indices, cells_within_reach
+from ..grid import (
+    GridGeometry,
+    NeighbourSearch,
+    cell_indices,
+    cells_within_reach,
+    gather_rows,
+    gather_values,
+)
 from ..kernels import kernel_grad_factor, kernel_w
 from ..material import Material
+from ..targets import copy, cuda, empty, flatnonzero, on_device, two_targets
 from ..viscosity import morris_pair
 from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid_box
 
@@ -83,6 +93,8 @@ class Akinci2012:
 
     def find_neighbours(self, x: np.ndarray) -> None:
         """Wall neighbours of every fluid particle (call after each sort of the fluid)."""
+        if on_device(x):
+            return self._find_neighbours_on_device(x)
         g = self.search.domain
         if self._cells.shape[0] != x.shape[0]:
             self._cells = np.empty(x.shape[0], np.int64)
@@ -90,6 +102,27 @@ class Akinci2012:
         queries = np.flatnonzero(self._reach[self._cells])
         self.nbr, self.count = self.search.neighbours(x, self.x, self._start, queries)
         self.near = np.flatnonzero(self.count)
+
+    def _find_neighbours_on_device(self, x) -> None:
+        """:meth:`find_neighbours` with the boundary's arrays on the GPU
+        (kapka.gpu_simulation): the same cells, queries and lists."""
+        from ..gpu_grid import GpuNeighbourSearch
+
+        if getattr(self, "_gpu", None) is None:  # sorted again, on the GPU's whole grid
+            self._gpu = GpuNeighbourSearch(self.search.domain, self.h)
+            _, order, start = self._gpu.sort(self.x)
+            x_sorted = empty(self.x.shape, np.float32, self.x)
+            volume = empty(self.volume.shape, np.float32, self.volume)
+            gather_rows(self.x, order, x_sorted)
+            gather_values(self.volume, order, volume)
+            self.x, self.volume, self._start = x_sorted, volume, copy(start)
+        gpu, n = self._gpu, x.shape[0]
+        cells, reach = cuda().device_array(n, np.int64), cuda().device_array(n, np.uint8)
+        cell_indices(x, gpu.origin, gpu.inv_cell, gpu.dims, cells)
+        gather_values(self._reach, cells, reach)
+        queries = flatnonzero(reach)
+        self.nbr, self.count = gpu.neighbours(x, self._start, queries, points=self.x)
+        self.near = flatnonzero(self.count)
 
     def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
         """Nothing to do: the boundary particles' pressure keeps the fluid out."""
@@ -140,78 +173,100 @@ def boundary_volumes(xb, nbr, count, inv_h, sigma):
     return volume
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def wall_volume_sum_of(m, x, xb, vb, nbr, count, near, inv_h, sigma, out):
+    """Akinci 2012, Eq. 6 over rho0: out_i = sum_b V_b W_ib of particle i = near[m]."""
+    i = near[m]
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    total = 0.0
+    for k in range(count[i]):
+        b = nbr[i, k]
+        d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+        total += vb[b] * kernel_w(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+    out[i] = total
+
+
+@two_targets(wall_volume_sum_of, trips=lambda *args: args[5].shape[0])
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_volume_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out):
-    """Akinci 2012, Eq. 6 over rho0: out_i = sum_b V_b W_ib for the particles ``near``."""
+    """:func:`wall_volume_sum_of` of the particles ``near``."""
     for m in prange(near.shape[0]):
-        i = near[m]
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        total = 0.0
-        for k in range(count[i]):
-            b = nbr[i, k]
-            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
-            total += vb[b] * kernel_w(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
-        out[i] = total
+        wall_volume_sum_of(m, x, xb, vb, nbr, count, near, inv_h, sigma, out)
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def wall_volume_and_gradient_sum_of(m, x, xb, vb, nbr, count, near, inv_h, sigma, out, grad):
+    """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib of particle i = near[m]."""
+    i = near[m]
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    total = 0.0
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for k in range(count[i]):
+        b = nbr[i, k]
+        d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        total += vb[b] * kernel_w(r, inv_h, sigma)
+        g = vb[b] * kernel_grad_factor(r, inv_h, sigma)
+        w0 += g * d0
+        w1 += g * d1
+        w2 += g * d2
+    out[i] = total
+    grad[i, 0] = w0
+    grad[i, 1] = w1
+    grad[i, 2] = w2
+
+
+@two_targets(wall_volume_and_gradient_sum_of, trips=lambda *args: args[5].shape[0])
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out, grad):
-    """out_i = sum_b V_b W_ib and grad_i = sum_b V_b grad W_ib of the particles ``near``."""
+    """:func:`wall_volume_and_gradient_sum_of` of the particles ``near``."""
     for m in prange(near.shape[0]):
-        i = near[m]
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        total = 0.0
-        w0 = 0.0
-        w1 = 0.0
-        w2 = 0.0
-        for k in range(count[i]):
-            b = nbr[i, k]
-            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
-            r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            total += vb[b] * kernel_w(r, inv_h, sigma)
-            g = vb[b] * kernel_grad_factor(r, inv_h, sigma)
-            w0 += g * d0
-            w1 += g * d1
-            w2 += g * d2
-        out[i] = total
-        grad[i, 0] = w0
-        grad[i, 1] = w1
-        grad[i, 2] = w2
+        wall_volume_and_gradient_sum_of(m, x, xb, vb, nbr, count, near, inv_h, sigma, out, grad)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
-def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, out):
+@njit(cache=True, fastmath=True, inline="always")
+def wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out):
     """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
     Eq. 11 friction (Morris' Laplacian against a wall at rest, times walls.viscosity; the
-    particles do not know the wall's surface, so their velocity is zero, not mirrored)."""
+    particles do not know the wall's surface, so their velocity is zero, not mirrored), of
+    particle i = near[m]."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
+    i = near[m]
+    xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+    pi_term = p[i] / (rho[i] * rho[i])
+    inv_rho2 = 1.0 / (rho[i] * rho[i])
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    drag = 0.0
+    for k in range(count[i]):
+        b = nbr[i, k]
+        d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
+        r2 = d0 * d0 + d1 * d1 + d2 * d2
+        g = kernel_grad_factor(math.sqrt(r2), inv_h, mat.sigma)
+        p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
+        s = -mat.rest_density * vb[b] * (pi_term + p_wall * inv_rho2) * g
+        drag += morris_pair(r2, h2, vb[b], g)
+        a0 += s * d0
+        a1 += s * d1
+        a2 += s * d2
+    drag *= mat.wall_viscosity
+    out[i, 0] = a0 + drag * vi0
+    out[i, 1] = a1 + drag * vi1
+    out[i, 2] = a2 + drag * vi2
+
+
+@two_targets(wall_force_of, trips=lambda *args: args[8].shape[0])
+@njit(cache=True, parallel=True, fastmath=True)
+def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, out):
+    """:func:`wall_force_of` of the particles ``near``."""
     for m in prange(near.shape[0]):
-        i = near[m]
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
-        pi_term = p[i] / (rho[i] * rho[i])
-        inv_rho2 = 1.0 / (rho[i] * rho[i])
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        drag = 0.0
-        for k in range(count[i]):
-            b = nbr[i, k]
-            d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            g = kernel_grad_factor(np.sqrt(r2), inv_h, mat.sigma)
-            p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
-            s = -mat.rest_density * vb[b] * (pi_term + p_wall * inv_rho2) * g
-            drag += morris_pair(r2, h2, vb[b], g)
-            a0 += s * d0
-            a1 += s * d1
-            a2 += s * d2
-        drag *= mat.wall_viscosity
-        out[i, 0] = a0 + drag * vi0
-        out[i, 1] = a1 + drag * vi1
-        out[i, 2] = a2 + drag * vi2
+        wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out)
 
 
 def wall_scale(

@@ -2,11 +2,14 @@
 koschier2017), the boundary particles of a scene's meshes (kapka.sph.boundary.akinci2012,
 kapka.meshes), which no box integral describes, and those of its rigid bodies
 (kapka.bodies). Each part writes its sums where its own ``count`` is positive; the whole adds
-them there."""
+them there. On the GPU the same sums run as the two-target loops below."""
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
+
+from ..targets import flatnonzero, on_device, two_targets, zeros
 
 
 class Combined:
@@ -25,8 +28,13 @@ class Combined:
     def find_neighbours(self, x: np.ndarray) -> None:
         for part in self.parts:
             part.find_neighbours(x)
-        self.count = sum(part.count for part in self.parts)
-        self.near = np.flatnonzero(self.count)
+        if on_device(x):
+            self.count = zeros(x.shape[0], np.int32, like=x)
+            for part in self.parts:
+                add_values(self.count, part.count)
+        else:
+            self.count = sum(part.count for part in self.parts)
+        self.near = flatnonzero(self.count)
 
     def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
         return sum(part.keep_inside(x, v) for part in self.parts)
@@ -42,6 +50,8 @@ class Combined:
 
     def _add(self, call, outs) -> None:
         """Every part's sums added into ``outs`` where it has any (zero where none has)."""
+        if on_device(outs[0]):
+            return self._add_on_device(call, outs)
         for out in outs:
             out[self.near] = 0.0
         extra = [np.empty_like(out) for out in outs]
@@ -50,3 +60,82 @@ class Combined:
             rows = part.near
             for out, more in zip(outs, extra, strict=True):
                 out[rows] += more[rows]
+
+    def _add_on_device(self, call, outs) -> None:
+        """:meth:`_add` with device arrays."""
+        from numba import cuda
+
+        for out in outs:
+            (zero_rows_at if out.ndim == 2 else zero_values_at)(out, self.near)
+        extra = [cuda.device_array_like(out) for out in outs]
+        for part in self.parts:
+            call(part, extra)
+            for out, more in zip(outs, extra, strict=True):
+                (add_rows_at if out.ndim == 2 else add_values_at)(out, more, part.near)
+
+
+@njit(cache=True, inline="always")
+def add_value(i, out, values):
+    out[i] += values[i]
+
+
+@two_targets(add_value)
+@njit(cache=True, parallel=True)
+def add_values(out, values):
+    """out += values (1D)."""
+    for i in prange(out.shape[0]):
+        add_value(i, out, values)
+
+
+@njit(cache=True, inline="always")
+def zero_value_at(m, out, rows):
+    out[rows[m]] = 0.0
+
+
+@two_targets(zero_value_at, trips=lambda out, rows: rows.shape[0])
+@njit(cache=True, parallel=True)
+def zero_values_at(out, rows):
+    """out[rows] = 0 (1D)."""
+    for m in prange(rows.shape[0]):
+        zero_value_at(m, out, rows)
+
+
+@njit(cache=True, inline="always")
+def zero_row_at(m, out, rows):
+    for c in range(out.shape[1]):
+        out[rows[m], c] = 0.0
+
+
+@two_targets(zero_row_at, trips=lambda out, rows: rows.shape[0])
+@njit(cache=True, parallel=True)
+def zero_rows_at(out, rows):
+    """out[rows] = 0 (2D)."""
+    for m in prange(rows.shape[0]):
+        zero_row_at(m, out, rows)
+
+
+@njit(cache=True, inline="always")
+def add_value_at(m, out, more, rows):
+    out[rows[m]] += more[rows[m]]
+
+
+@two_targets(add_value_at, trips=lambda out, more, rows: rows.shape[0])
+@njit(cache=True, parallel=True)
+def add_values_at(out, more, rows):
+    """out[rows] += more[rows] (1D)."""
+    for m in prange(rows.shape[0]):
+        add_value_at(m, out, more, rows)
+
+
+@njit(cache=True, inline="always")
+def add_row_at(m, out, more, rows):
+    for c in range(out.shape[1]):
+        out[rows[m], c] += more[rows[m], c]
+
+
+@two_targets(add_row_at, trips=lambda out, more, rows: rows.shape[0])
+@njit(cache=True, parallel=True)
+def add_rows_at(out, more, rows):
+    """out[rows] += more[rows] (2D)."""
+    for m in prange(rows.shape[0]):
+        add_row_at(m, out, more, rows)

@@ -75,31 +75,33 @@ def test_a_2x2_sweep_of_the_2d_hydrostatic_column_and_its_rerun(tmp_path):
 
 def test_a_killed_worker_loses_only_its_case(tmp_path):
     """Case a is killed once (run again, completes), case b twice (reported failed), c is
-    left alone."""
+    left alone; a worker per case, so that none waits on a worker that dies."""
     out = tmp_path / "sweep"
     vary = {"fluid.viscosity": [0.01, 0.02, 0.03]}
-    overrides = {"simulation.duration": 1.5}  # some seconds a case, time to kill it
+    overrides = {"simulation.duration": 3.0}  # some seconds a case, time to kill it
     result = {}
     thread = threading.Thread(
         target=lambda: result.update(
-            table=kapka.sweep("hydrostatic", vary, overrides=overrides, output=out, workers=2)
+            table=kapka.sweep("hydrostatic", vary, overrides=overrides, output=out, workers=3)
         )
     )
     thread.start()
     names = [f"fluid.viscosity={v:g}" for v in vary["fluid.viscosity"]]
     a, b, c = names
-    plan = [(a, 1), (b, 1), (b, 2)]  # kill the worker running case X in its n-th try
+    # kill the worker running case X in its n-th try once case Y has started its m-th: one
+    # death at a time, each seen by the scheduler (its case running again) before the next
+    plan = [(a, 1, (a, 1)), (b, 1, (a, 2)), (b, 2, (b, 2))]
     killed = []
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + 300
     while plan and thread.is_alive() and time.monotonic() < deadline:
-        name, attempt = plan[0]
+        name, attempt, (after, tries_after) = plan[0]
         pids = _pids(out, name)
-        if len(pids) == attempt and _running(out, name):
+        ready = len(_pids(out, after)) >= tries_after and _running(out, after)
+        if ready and len(pids) == attempt and _running(out, name):
             os.kill(pids[-1], signal.SIGKILL)
-            killed.append(plan.pop(0))
-            time.sleep(2)  # one death at a time: the scheduler sees it before the next
+            killed.append(plan.pop(0)[:2])
         time.sleep(0.1)
-    thread.join(timeout=60)
+    thread.join(timeout=120)
     assert killed == [(a, 1), (b, 1), (b, 2)]
     table = result["table"].set_index("case")
     assert table.loc[a, "status"] == "completed" and table.loc[a, "tries"] == 2
@@ -108,7 +110,7 @@ def test_a_killed_worker_loses_only_its_case(tmp_path):
     assert table.loc[c, "status"] == "completed" and table.loc[c, "tries"] == 1
     assert (out / "summary.png").stat().st_size > 10_000  # one numeric parameter: a plot
     with kapka.Recording.open(out / f"{a}.nk") as rec:
-        assert rec.frame_count == 46 and np.isfinite(rec.frame(-1).position).all()
+        assert rec.frame_count == 91 and np.isfinite(rec.frame(-1).position).all()
 
 
 def _pids(out, name) -> list[int]:

@@ -174,9 +174,10 @@ INFLOW = {
 }
 
 
-@pytest.mark.parametrize("solver", ["wcsph", "dfsph"])
-def test_inlets_and_outlets_follow_the_cpu_run(solver):
-    scene = kapka.load_scene("cube", INFLOW | {"simulation.solver": solver})
+def test_inlets_and_outlets_follow_the_cpu_run():
+    """Under DFSPH, whose warm start grows with the emitted layers and shrinks with the
+    outlet's particles (the bookkeeping is the solvers' common code)."""
+    scene = kapka.load_scene("cube", INFLOW | {"simulation.solver": "dfsph"})
     a, b = follow(scene, ROUND_OFF, steps=6)
     cpu = Simulation(scene)  # what the steps did, so that the comparison covers it
     cpu.compute_initial_density()

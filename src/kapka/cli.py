@@ -821,7 +821,7 @@ def cmd_validate(args) -> int:
 def cmd_sweep(args) -> int:
     from .cluster import ClusterError
     from .scene import SceneError
-    from .sweeps import SweepError, parse_vary, sweep
+    from .sweeps import SweepError, output_folder, parse_vary, sweep
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers {args.workers}: must be at least 1")
@@ -845,8 +845,7 @@ def cmd_sweep(args) -> int:
     columns = [*parse_vary(args.vary), "status", "tries", "steps", "wall_time"]
     columns += ["max_mean_density_error"]
     print(table[[c for c in columns if c in table]].to_string(index=False))
-    out = Path(args.output or f"{Path(args.scene).stem}-sweep")
-    print(f"summary: {out / 'summary.csv'} ({len(table)} cases)")
+    print(f"summary: {output_folder(args.scene, args.output) / 'summary.csv'} ({len(table)} cases)")
     failed = table[table["status"] != "completed"]
     for _, row in failed.iterrows():
         print(f"{row['case']}: {row['status']}: {row['message']}")

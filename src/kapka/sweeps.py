@@ -232,6 +232,12 @@ def _cell(value):
     return value if isinstance(value, (bool, int, float, str)) else str(value)
 
 
+def output_folder(scene: str | os.PathLike, output=None) -> Path:
+    """Where a sweep of ``scene`` records: ``output``, or SCENE-sweep (the scene's name or its
+    file's stem)."""
+    return Path(output or f"{Path(str(scene)).stem}-sweep")
+
+
 def sweep(
     scene: str | os.PathLike,
     vary: dict[str, list],
@@ -255,7 +261,7 @@ def sweep(
     import pandas as pd
 
     cases = plan(scene, vary, zipped, overrides)
-    out = Path(output or f"{Path(str(scene)).stem}-sweep")
+    out = output_folder(scene, output)
     out.mkdir(parents=True, exist_ok=True)
     say = log or (lambda message: None)
     skipped = [case for case in cases if completed(case, out)]
@@ -298,8 +304,7 @@ def _run_all(client, cases: list[Case], out: Path, progress: bool) -> dict[str, 
 
 class _Bars:
     """Rich progress bars on stderr: one per case (its recorded frames, read from its file
-    as it grows) and one over the cases; nothing unless ``shown`` (a disabled rich Progress
-    was measured to slow the workers' runs several times over, so none is made then)."""
+    as it grows) and one over the cases; nothing unless ``shown``."""
 
     def __init__(self, cases: list[Case], out: Path, shown: bool):
         self.out, self.cases, self.bar = out, list(cases), None

@@ -827,9 +827,10 @@ def cmd_sweep(args) -> int:
         raise UserError(f"--workers {args.workers}: must be at least 1")
     log = functools.partial(print, file=sys.stderr, flush=True)
     try:
+        vary = parse_vary(args.vary)
         table = sweep(
             args.scene,
-            parse_vary(args.vary),
+            vary,
             zipped=args.zip,
             output=args.output,
             overrides=args.overrides,
@@ -842,7 +843,7 @@ def cmd_sweep(args) -> int:
         raise UserError(str(exc)) from None
     except ImportError as exc:
         raise UserError(f"sweeps need Dask and pandas: pip install -e '.[sweep]' ({exc})") from None
-    columns = [*parse_vary(args.vary), "status", "tries", "steps", "wall_time"]
+    columns = [*vary, "status", "tries", "steps", "wall_time"]
     columns += ["max_mean_density_error"]
     print(table[[c for c in columns if c in table]].to_string(index=False))
     print(f"summary: {output_folder(args.scene, args.output) / 'summary.csv'} ({len(table)} cases)")

@@ -32,13 +32,12 @@ from .grid import (
     cell_indices,
     periodic_reach,
 )
-from .targets import THREADS, cuda
+from .targets import THREADS, blocks, cuda
 
 
 @numba_cuda.jit
 def count_cells(cells, last, counts):
-    i = numba_cuda.grid(1)
-    if i < cells.shape[0]:
+    for i in range(numba_cuda.grid(1), cells.shape[0], numba_cuda.gridsize(1)):
         c = cells[i]
         numba_cuda.atomic.add(counts, c if c != OUTSIDE else last, 1)
 
@@ -77,15 +76,13 @@ def block_scan(values, totals):
 
 @numba_cuda.jit
 def add_offsets(values, offsets):
-    i = numba_cuda.grid(1)
-    if i < values.shape[0]:
+    for i in range(numba_cuda.grid(1), values.shape[0], numba_cuda.gridsize(1)):
         values[i] += offsets[i // (THREADS * ITEMS)]
 
 
 @numba_cuda.jit
 def scatter(cells, last, start, fill, order):
-    i = numba_cuda.grid(1)
-    if i < cells.shape[0]:
+    for i in range(numba_cuda.grid(1), cells.shape[0], numba_cuda.gridsize(1)):
         c = cells[i]
         c = c if c != OUTSIDE else last
         order[start[c] + numba_cuda.atomic.add(fill, c, 1)] = i
@@ -94,8 +91,7 @@ def scatter(cells, last, start, fill, order):
 @numba_cuda.jit
 def order_cells(start, order):
     """Insertion sort of each cell's few particles by index."""
-    c = numba_cuda.grid(1)
-    if c < start.shape[0] - 1:
+    for c in range(numba_cuda.grid(1), start.shape[0] - 1, numba_cuda.gridsize(1)):
         for k in range(start[c] + 1, start[c + 1]):
             value = order[k]
             j = k - 1
@@ -107,8 +103,7 @@ def order_cells(start, order):
 
 @numba_cuda.jit
 def zero(values):
-    i = numba_cuda.grid(1)
-    if i < values.shape[0]:
+    for i in range(numba_cuda.grid(1), values.shape[0], numba_cuda.gridsize(1)):
         values[i] = 0
 
 
@@ -122,15 +117,10 @@ def _max_reduce():
     return cuda().reduce(lambda a, b: max(a, b))
 
 
-def blocks(n: int, items: int = 1) -> int:
-    """Blocks of THREADS threads for n values, ``items`` a thread."""
-    per_block = THREADS * items
-    return max((n + per_block - 1) // per_block, 1)
-
-
 def exclusive_scan(values) -> None:
     """values[k] = sum of values[:k] (int64 device array), in place."""
-    totals = cuda().device_array(blocks(values.shape[0], ITEMS), np.int64)
+    per_block = THREADS * ITEMS  # the scan's blocks each take their own values: no stride
+    totals = cuda().device_array(max(-(-values.shape[0] // per_block), 1), np.int64)
     block_scan[totals.shape[0], THREADS](values, totals)
     if totals.shape[0] > 1:
         exclusive_scan(totals)
@@ -139,16 +129,15 @@ def exclusive_scan(values) -> None:
 
 @numba_cuda.jit
 def _flags(values, flags):
-    i = numba_cuda.grid(1)
-    if i < values.shape[0]:
+    for i in range(numba_cuda.grid(1), values.shape[0], numba_cuda.gridsize(1)):
         flags[i] = 1 if values[i] != 0 else 0
 
 
 @numba_cuda.jit
 def _compact(values, slots, out):
-    i = numba_cuda.grid(1)
-    if i < values.shape[0] and values[i] != 0:
-        out[slots[i]] = i
+    for i in range(numba_cuda.grid(1), values.shape[0], numba_cuda.gridsize(1)):
+        if values[i] != 0:
+            out[slots[i]] = i
 
 
 def flatnonzero(values):

@@ -11,14 +11,12 @@ import math
 import numpy as np
 from numba import cuda as numba_cuda
 
-from .gpu_grid import blocks
-from .targets import THREADS, cuda
+from .targets import THREADS, blocks, cuda
 
 
 @numba_cuda.jit
 def _squares(v, a, v2, a2, bad):
-    i = numba_cuda.grid(1)
-    if i < v.shape[0]:
+    for i in range(numba_cuda.grid(1), v.shape[0], numba_cuda.gridsize(1)):
         s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
         t = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + a[i, 2] * a[i, 2]
         v2[i] = s
@@ -29,15 +27,13 @@ def _squares(v, a, v2, a2, bad):
 
 @numba_cuda.jit
 def _column(v, c, out):
-    i = numba_cuda.grid(1)
-    if i < v.shape[0]:
+    for i in range(numba_cuda.grid(1), v.shape[0], numba_cuda.gridsize(1)):
         out[i] = v[i, c]
 
 
 @numba_cuda.jit
 def _excess(rho, rest_density, out):
-    i = numba_cuda.grid(1)
-    if i < rho.shape[0]:
+    for i in range(numba_cuda.grid(1), rho.shape[0], numba_cuda.gridsize(1)):
         out[i] = max(rho[i] - rest_density, 0.0)
 
 

@@ -39,7 +39,18 @@ def simulated() -> bool:
     return os.environ.get("NUMBA_ENABLE_CUDASIM", "0") == "1"
 
 
-THREADS = 128  # threads per block: the SPH loops are memory bound, any multiple of 32 will do
+# Threads per block (the SPH loops are memory bound, any multiple of 32 will do on a GPU) and
+# the most blocks a launch takes. The kernels loop with the grid's stride (Harris 2013, "CUDA
+# pro tip: write flexible kernels with grid-stride loops"). On a GPU a launch takes a thread
+# per iteration, so each thread runs one; the simulator runs every thread as a Python thread,
+# so there one block of 32 threads shares out the iterations (tests/test_gpu.py: 9 min with a
+# thread per iteration, 4.5 min so; 32 threads beat 4, 8 and 64).
+THREADS, MOST_BLOCKS = (32, 1) if simulated() else (128, 2**31 - 1)
+
+
+def blocks(n: int) -> int:
+    """Blocks of THREADS threads for a grid-stride launch over n iterations."""
+    return min(max((n + THREADS - 1) // THREADS, 1), MOST_BLOCKS)
 
 
 @functools.cache
@@ -127,8 +138,7 @@ class TwoTargets:
         total = None
         if self.total is not None:
             total = cu.to_device(np.zeros(1, self.total))
-        blocks = (n + THREADS - 1) // THREADS
-        self.kernel[blocks, THREADS](n, total if total is not None else 0, *args)
+        self.kernel[blocks(n), THREADS](n, total if total is not None else 0, *args)
         return total.copy_to_host()[0].item() if total is not None else None
 
     @functools.cached_property
@@ -138,8 +148,8 @@ class TwoTargets:
 
     @functools.cached_property
     def source(self) -> Callable:
-        """The generated kernel as Python: thread m < n runs body(m, *args) (adding its
-        result to total[0] for a counting loop)."""
+        """The generated kernel as Python: the threads run body(m, *args) for every m < n
+        with the grid's stride (adding its result to total[0] for a counting loop)."""
         from numba import cuda as cu
 
         names = ", ".join(self.names)
@@ -148,7 +158,8 @@ class TwoTargets:
             call = f"body(m, {', '.join(f'host({a})' for a in self.names)})"
         run = f"cuda.atomic.add(total, 0, {call})" if self.total else call
         source = (
-            f"def kernel(n, total, {names}):\n    m = cuda.grid(1)\n    if m < n:\n        {run}\n"
+            f"def kernel(n, total, {names}):\n"
+            f"    for m in range(cuda.grid(1), n, cuda.gridsize(1)):\n        {run}\n"
         )
         scope = {"cuda": cu, "body": self.body, "host": _host_array}
         exec(compile(source, f"<{self.body.__name__} on the GPU>", "exec"), scope)

@@ -5,6 +5,7 @@ import io
 import json
 import math
 import re
+import time
 import tomllib
 import zipfile
 
@@ -106,6 +107,30 @@ def test_the_frame_reader_gives_the_recordings_frames(small_recording):
             np.testing.assert_array_equal(frame.position, expected.position)
         assert reader.frame(0).time == first.time
         reader.close()
+
+
+def test_the_frame_reader_reads_the_file_only_holding_the_gui_lock(small_recording):
+    """Another tab refreshes or closes a shared recording holding playback.FILES; a read
+    without it raced with that (h5py: "identifier is not of specified type")."""
+    unlocked = []
+
+    class Watched(kapka.Recording):
+        def __getattribute__(self, name):
+            if name in ("frame", "frame_count") and not playback.FILES._is_owned():
+                unlocked.append(name)
+            return super().__getattribute__(name)
+
+    with Watched.open(small_recording) as rec:
+        reader = playback.FrameReader(rec)
+        with playback.FILES:
+            reader.frame(3)
+        for _ in range(50):  # the read-ahead thread fills its frames meanwhile
+            if len(reader._ready) > 10:
+                break
+            time.sleep(0.05)
+        with playback.FILES:
+            reader.close()
+    assert len(reader._ready) > 10 and not unlocked
 
 
 def test_the_play_clock_says_which_frame_is_due(monkeypatch):

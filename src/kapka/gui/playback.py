@@ -88,8 +88,7 @@ class FrameReader:
             self._ready[(index, surface)] = item
         return item
 
-    def _next_missing(self) -> tuple[int, bool] | None:
-        last = self.recording.frame_count - 1
+    def _next_missing(self, last: int) -> tuple[int, bool] | None:
         for index in range(self._wanted, min(self._wanted + AHEAD, last) + 1):
             if (index, self._surface) not in self._ready:
                 return index, self._surface
@@ -97,11 +96,18 @@ class FrameReader:
 
     def _read_ahead(self) -> None:
         while True:
-            with self._wake:
-                while not self._closed and (missing := self._next_missing()) is None:
-                    self._wake.wait(timeout=0.5)
+            # the frame count reads the file, which another tab may refresh or close: under
+            # FILES, before _wake (close() takes _wake holding FILES)
+            with FILES:
                 if self._closed:
                     return
+                last = self.recording.frame_count - 1
+            with self._wake:
+                missing = self._next_missing(last)
+                if missing is None:
+                    if not self._closed:
+                        self._wake.wait(timeout=0.5)
+                    continue
                 low, high = self._wanted - BEHIND, self._wanted + AHEAD
                 for key in [k for k in self._ready if not low <= k[0] <= high]:
                     del self._ready[key]

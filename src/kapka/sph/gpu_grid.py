@@ -120,7 +120,8 @@ def _max_reduce():
 def exclusive_scan(values) -> None:
     """values[k] = sum of values[:k] (int64 device array), in place."""
     per_block = THREADS * ITEMS  # the scan's blocks each take their own values: no stride
-    totals = cuda().device_array(max(-(-values.shape[0] // per_block), 1), np.int64)
+    count = max((values.shape[0] + per_block - 1) // per_block, 1)
+    totals = cuda().device_array(count, np.int64)
     block_scan[totals.shape[0], THREADS](values, totals)
     if totals.shape[0] > 1:
         exclusive_scan(totals)

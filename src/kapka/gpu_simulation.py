@@ -42,6 +42,11 @@ def gpu_problem(scene: Scene) -> str | None:
     checks = (
         (scene.simulation.solver in GPU_SOLVERS, f"simulation.solver = {scene.simulation.solver}"),
         (not scene.bodies, "rigid bodies"),
+        (
+            scene.simulation.solver != "dfsph"
+            or scene.solver_settings("dfsph").linear_solver == "jacobi",
+            "dfsph.linear_solver = mprgp",
+        ),
     )
     for fine, what in checks:
         if not fine:

@@ -17,6 +17,8 @@ Both solvers are Jacobi iterations on a pressure-like field kappa (m^2/s^2) whos
 correction is v_i -= dt (sum_j V_j (kappa_i + kappa_j) grad W_ij + 2 kappa_i sum_b V_b grad
 W_ib), stopped once the average error is below the tolerance (at least ``MIN_ITERATIONS``).
 kappa is kept non-negative (a projected Jacobi iteration, so that a free surface never pulls).
+``dfsph.linear_solver = "mprgp"`` solves the same bound-constrained systems by projected
+conjugate gradients instead (kapka.sph.solvers.mprgp).
 The walls are the fluid's mirror image with WCSPH's hydrostatic head, as IISPH's
 (kapka.sph.solvers.pressure_terms): with the particle's own kappa alone (SPlisHSPlasH's walls)
 the floor layer of a resting column sank towards the wall and read 50-71% above rho0 g (H - y).
@@ -67,8 +69,9 @@ from ..hydrostatic import SURFACE
 from ..material import Material
 from ..setting import setting
 from ..targets import assign, copy, two_targets
+from . import mprgp
 from .incompressible import IncompressibleSolver
-from .pressure_terms import apply_kappa, divergence_at
+from .pressure_terms import apply_kappa, divergence_at, velocity_divergence
 
 MIN_ITERATIONS = 2  # as SPlisHSPlasH's minIterations
 RELAXATION = 0.5  # Jacobi relaxation omega, as IISPH uses it (Ihmsen et al. 2014, Sec. 3.2)
@@ -97,6 +100,14 @@ class DFSPHSettings:
     )
     max_iterations: int = setting(100, "", "iterations at most, per solver and step", low=1)
     divergence_solver: bool = setting(True, "", "run the divergence solver")
+    linear_solver: str = setting(
+        "jacobi",
+        "",
+        "how both solvers iterate: jacobi (relaxed, projected Jacobi) or mprgp (projected "
+        "conjugate gradients, kapka.sph.solvers.mprgp: several times fewer iterations in a "
+        "flow at tight tolerances, CPU only)",
+        choices=("jacobi", "mprgp"),
+    )
     warm_start: float = setting(
         0.5,
         "",
@@ -262,9 +273,11 @@ class DFSPH(IncompressibleSolver):
         self.solved_at[density] = dt
         if any_positive(kappa_total):  # warm start with the last step's pressure
             apply_kappa(v, *args, kappa_total, dt)
-        step = self.buffer("kappa_step", (n,), np.float32)
         s = self.settings
         tolerance = s.max_error if density else s.max_divergence_error
+        if s.linear_solver == "mprgp":
+            return self._solve_mprgp(v, dt, kappa_total, density, fewest, tolerance)
+        step = self.buffer("kappa_step", (n,), np.float32)
         iterations = 0
         while True:
             total = error_and_kappa_step(
@@ -278,8 +291,48 @@ class DFSPH(IncompressibleSolver):
             apply_kappa(v, *args, step, dt)
             add_scaled_values(kappa_total, step, 1.0)
             iterations += 1
+        self._note_error(density, error)
+        return iterations
+
+    def _note_error(self, density: bool, error: float) -> None:
         if density:
             self.density_error = error
         else:
             self.divergence_error = error
+
+    def _solve_mprgp(self, v, dt, kappa_total, density, fewest, tolerance) -> int:
+        """The solve of :meth:`_solve` by projected conjugate gradients (kapka.sph.solvers.
+        mprgp): L d = c dt (-D (-dt G d)) with c = dt for the density solver, 1 for the
+        divergence solver, rows of particles under ``fewest`` neighbours left out."""
+        args, n = self.pair_terms, v.shape[0]
+        rate = self.buffer("rate", (n,), np.float32)
+        change = self.buffer("velocity_change", (n, 3), np.float32)
+        rows = self.sim.count >= fewest
+        c = dt if density else 1.0
+
+        def operator(direction):
+            change[:] = 0.0
+            apply_kappa(change, *args, direction.astype(np.float32), dt)
+            velocity_divergence(change, *args, rate)
+            return change, np.where(rows, -c * rate.astype(np.float64), 0.0)
+
+        velocity_divergence(v, *args, rate)
+        r = rate.astype(np.float64) * c + (self.rho_ratio - 1.0 if density else 0.0)
+        r[~rows] = 0.0
+        per_step = 1.0 if density else dt  # the divergence error as a density error per step
+        kappa = kappa_total.astype(np.float64)
+        iterations, error = mprgp.solve(
+            v,
+            kappa,
+            r,
+            np.where(rows, self.alpha / (c * dt), 0.0),
+            operator,
+            lambda r: float(np.maximum(r, 0.0).sum()) / n * per_step,
+            tolerance,
+            MIN_ITERATIONS,
+            self.settings.max_iterations,
+            RELAXATION,
+        )
+        kappa_total[:] = kappa
+        self._note_error(density, error)
         return iterations

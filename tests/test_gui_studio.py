@@ -3,6 +3,7 @@ handle and by number, a colour scale that stays put, export from the player, eve
 1x, and the fixes of what a new user ran into."""
 
 import re
+import time
 
 import numpy as np
 import pytest
@@ -49,6 +50,15 @@ def vector(page, label: str) -> list[float]:
     """The numbers of a vector field (Lower x, y, z [m])."""
     values = row(page, label).locator("input").evaluate_all("els => els.map(e => e.value)")
     return [float(v) for v in values]
+
+
+def shown_vector(page, label: str, expected, timeout: float = 20.0) -> list[float]:
+    """The vector field once it shows ``expected`` (the form fills its inputs after it draws
+    them: read at once under load, they still held zeros), or what it shows at the timeout."""
+    end = time.monotonic() + timeout
+    while (values := vector(page, label)) != expected and time.monotonic() < end:
+        page.wait_for_timeout(100)
+    return values
 
 
 def set_vector(page, label: str, values) -> None:
@@ -347,7 +357,8 @@ def test_invalid_placements_show_the_validators_message(serve, page, tmp_path):
     item = field(page, "Item")
     item.click()
     page.get_by_role("option", name="Fluid block 1", exact=True).click()
-    lower = vector(page, "Lower x, y, z [m]")
+    block = [0.16, 0.3, 0.16]  # the cube scene's block
+    assert shown_vector(page, "Lower x, y, z [m]", block) == block
     set_vector(page, "Upper x, y, z [m]", [0.7, 0.5, 0.4])  # the container ends at x = 0.6
     message = page.locator("p", has_text="Cannot start:")
     message.wait_for()
@@ -355,7 +366,7 @@ def test_invalid_placements_show_the_validators_message(serve, page, tmp_path):
         "lies outside the container" in message.inner_text() and "along x" in message.inner_text()
     )
     assert page.get_by_role("button", name="Start", exact=True).is_disabled()
-    assert lower == [0.16, 0.3, 0.16]
+    assert vector(page, "Lower x, y, z [m]") == block  # the refused edit moved nothing else
     # a new obstacle on the float scene's floor, under its box: overlapping solids
     chooser = field(page, "Scene")
     chooser.click()

@@ -53,12 +53,15 @@ def vector(page, label: str) -> list[float]:
 
 
 def shown_vector(page, label: str, expected, timeout: float = 20.0) -> list[float]:
-    """The vector field once it shows ``expected`` (the form fills its inputs after it draws
-    them: read at once under load, they still held zeros), or what it shows at the timeout."""
+    """The vector field once it shows ``expected`` to the 1 mm it is shown to (the form fills
+    its inputs after it draws them: read at once under load, they still held zeros), or what
+    it shows at the timeout."""
     end = time.monotonic() + timeout
-    while (values := vector(page, label)) != expected and time.monotonic() < end:
+    while True:
+        values = vector(page, label)
+        if np.allclose(values, expected, rtol=0, atol=1e-3) or time.monotonic() > end:
+            return values
         page.wait_for_timeout(100)
-    return values
 
 
 def set_vector(page, label: str, values) -> None:
@@ -297,9 +300,9 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
     field(page, "Duration [s]").press("Tab")
     page.get_by_text("Edit scene").click()
     page.get_by_role("button", name="Obstacle", exact=True).click()
-    page.wait_for_timeout(1000)
-    lower, upper = vector(page, "Lower x, y, z [m]"), vector(page, "Upper x, y, z [m]")
     new = new_item("obstacles", kapka.load_scene("dam_break"))  # a fifth of the tank, on its floor
+    lower = shown_vector(page, "Lower x, y, z [m]", new["min"])
+    upper = shown_vector(page, "Upper x, y, z [m]", new["max"])
     assert lower == pytest.approx(new["min"], abs=1e-3) and lower[1] == 0.0
     assert upper == pytest.approx(new["max"], abs=1e-3)
     # by handle: drag the x arrow to the right

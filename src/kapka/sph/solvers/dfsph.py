@@ -60,8 +60,10 @@ from ..array_ops import (
     add_scaled,
     add_scaled_values,
     any_positive,
+    positive_mean,
     scale,
     scaled_sum,
+    zero_rows,
     zero_where_below,
 )
 from ..fields import Field
@@ -104,8 +106,8 @@ class DFSPHSettings:
         "jacobi",
         "",
         "how both solvers iterate: jacobi (relaxed, projected Jacobi) or mprgp (projected "
-        "conjugate gradients, kapka.sph.solvers.mprgp: several times fewer iterations in a "
-        "flow at tight tolerances, CPU only)",
+        "conjugate gradients, kapka.sph.solvers.mprgp: about half the passes in a flow at "
+        "tight tolerances, but a deep resting column bounces; CPU only)",
         choices=("jacobi", "mprgp"),
     )
     warm_start: float = setting(
@@ -311,7 +313,7 @@ class DFSPH(IncompressibleSolver):
         c = dt if density else 1.0
 
         def operator(direction):
-            change[:] = 0.0
+            zero_rows(change)
             apply_kappa(change, *args, direction.astype(np.float32), dt)
             velocity_divergence(change, *args, rate)
             return change, np.where(rows, -c * rate.astype(np.float64), 0.0)
@@ -327,7 +329,7 @@ class DFSPH(IncompressibleSolver):
             r,
             np.where(rows, self.alpha / (c * dt), 0.0),
             operator,
-            lambda r: float(np.maximum(r, 0.0).sum()) / n * per_step,
+            lambda r: positive_mean(r) * per_step,
             tolerance,
             MIN_ITERATIONS,
             self.settings.max_iterations,

@@ -56,15 +56,19 @@ def solve(
     ``step`` the expansion step's length (the Jacobi relaxation). Stops when
     ``error_of(r)`` <= tolerance after at least ``min_iterations``; returns the iterations
     (applications of L) and the last error."""
+
+    def free_gradient():
+        """The Jacobi-scaled gradient on the free set (kappa > 0), zero on the bound set."""
+        return np.where(kappa > 0, scaling * r, 0.0)
+
     iterations = 0
-    free = kappa > 0
-    direction = np.where(free, scaling * r, 0.0)
+    direction = free_gradient()
     while True:
         error = error_of(r)
         if (error <= tolerance and iterations >= min_iterations) or iterations >= max_iterations:
             return iterations, error
         free = kappa > 0
-        gradient = np.where(free, scaling * r, 0.0)  # the free gradient, Jacobi-scaled
+        gradient = free_gradient()
         chopped = np.where(~free & (r > 0), scaling * r, 0.0)  # bound, and pushing to leave
         reduced = np.minimum(kappa / step, np.abs(gradient)) * np.abs(r)
         iterations += 1
@@ -72,7 +76,7 @@ def solve(
             du, q = operator(chopped)
             length = (r @ chopped) / (chopped @ q)
             _move(v, kappa, r, length, chopped, du, q)
-            direction = np.where(kappa > 0, scaling * r, 0.0)
+            direction = free_gradient()
             continue
         if not direction.any():
             direction = gradient
@@ -87,19 +91,19 @@ def solve(
         if length <= feasible:  # conjugate gradient step
             _move(v, kappa, r, length, direction, du, q)
             np.maximum(kappa, 0.0, out=kappa)
-            gradient = np.where(kappa > 0, scaling * r, 0.0)
+            gradient = free_gradient()
             direction = gradient - (gradient @ q) / curvature * direction
             continue
         # expansion: to the bound, then a projected step along the free gradient
         _move(v, kappa, r, feasible, direction, du, q)
         kappa[shrinking[np.argmin(ratios)]] = 0.0  # the particle that reached the bound
         np.maximum(kappa, 0.0, out=kappa)
-        expanded = np.maximum(kappa + step * np.where(kappa > 0, scaling * r, 0.0), 0.0)
-        du, q = operator(expanded - kappa)
-        _move(v, kappa, r, 1.0, expanded - kappa, du, q)
+        projected = np.maximum(kappa + step * free_gradient(), 0.0) - kappa
+        du, q = operator(projected)
+        _move(v, kappa, r, 1.0, projected, du, q)
         np.maximum(kappa, 0.0, out=kappa)
         iterations += 1
-        direction = np.where(kappa > 0, scaling * r, 0.0)
+        direction = free_gradient()
 
 
 def _move(v, kappa, r, length, direction, du, q) -> None:

@@ -615,9 +615,10 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
         "Akinci et al. (2013), its cohesion scaled so that its surface energy on the lattice "
         "is sigma (kapka.sph.surface_tension). The period is taken from the first opposite "
         "extreme of the quadrupole moment to the next. sigma_eff is the surface tension that "
-        "the measured period implies: the curvature term, which no potential gives and the "
-        "calibration does not see, and the drop's thick surface layer (R / h = 4 at the "
-        "coarse resolution) make it several times sigma. Open in issue 11.",
+        "the measured period implies: Akinci's cohesion binds the particles into an elastic "
+        "solid (its pull holds about 250 Pa across the coarse drop's surface, against a "
+        "Laplace jump 2 sigma / R of 9 Pa), which rings faster than surface tension alone "
+        "would, the more so the finer the particles. Open in issue 11.",
     )
 
 

@@ -13,7 +13,9 @@ the cohesion's pair potential U = -gamma m^2 Phi(r), Phi(r) = int_r^h C(s) ds
 (kapka.sph.surface_tension.lattice); the energy budget counts that potential. The curvature term
 derives from no potential and is not counted; without it the cohesion alone leaves a cube of
 12^3 particles stuck as a faceted lump (caliper ratio 1.15-1.2), with it the cube pulls round
-(1.03). Left out: the adhesion to walls.
+(1.03). The cohesion's pull binds the particles into an elastic solid, though: a water drop of
+R / h = 4-5 rings at under half Rayleigh's period (the manual, "Surface tension"; issue 11).
+Left out: the adhesion to walls.
 """
 
 import math

@@ -133,6 +133,31 @@ def test_the_frame_reader_reads_the_file_only_holding_the_gui_lock(small_recordi
     assert len(reader._ready) > 10 and not unlocked
 
 
+def test_closing_the_frame_reader_waits_for_its_read_in_flight(small_recording):
+    """close() without holding FILES (as the first reader test does) returns only after the
+    read-ahead thread's read: the recording closed under it, and the thread's h5py error
+    ("identifier is not of specified type") surfaced as a warning in a later test."""
+    events = []
+
+    class Slow(kapka.Recording):
+        def frame(self, index):
+            events.append("read")
+            time.sleep(0.2)
+            frame = super().frame(index)
+            events.append("done")
+            return frame
+
+    with Slow.open(small_recording) as rec:
+        reader = playback.FrameReader(rec)  # its thread starts reading frame 0 at once
+        for _ in range(200):
+            if events:
+                break
+            time.sleep(0.01)
+        reader.close()
+        events.append("closed")
+    assert events[0] == "read" and events[-2:] == ["done", "closed"]
+
+
 def test_the_play_clock_says_which_frame_is_due(monkeypatch):
     now = [100.0]
     monkeypatch.setattr(playback.time, "monotonic", lambda: now[0])

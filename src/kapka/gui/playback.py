@@ -114,8 +114,9 @@ class FrameReader:
             self._load(*missing)
 
     def close(self) -> None:
-        """Stop reading ahead (call it holding FILES, then close the recording)."""
-        with self._wake:
+        """Stop reading ahead. It takes FILES (re-entrant: a caller may hold it already), so
+        no read is in flight once it returns and the recording may close."""
+        with FILES, self._wake:
             self._closed = True
             self._wake.notify()
 

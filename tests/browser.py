@@ -124,3 +124,16 @@ def field(page, label: str):
 def frame_number(page) -> int:
     text = page.get_by_text(re.compile(r"^Frame \d+ / \d+")).first.inner_text()
     return int(re.match(r"Frame (\d+)", text).group(1))
+
+
+def settled_frame_number(page, within_ms: int = 20_000) -> int:
+    """The frame number once two readings 300 ms apart agree: the page shows a pause a
+    moment after the click (under load it still showed a frame from before the pause)."""
+    last = frame_number(page)
+    for _ in range(within_ms // 300):
+        page.wait_for_timeout(300)
+        now = frame_number(page)
+        if now == last:
+            return now
+        last = now
+    raise AssertionError(f"the frame number did not settle within {within_ms} ms")

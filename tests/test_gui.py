@@ -6,7 +6,15 @@ import sys
 import time
 
 import pytest
-from browser import frame_number, needs_chromium, open_gui, page, serve, view_is_not_blank
+from browser import (
+    frame_number,
+    needs_chromium,
+    open_gui,
+    page,
+    serve,
+    settled_frame_number,
+    view_is_not_blank,
+)
 
 import kapka
 
@@ -109,7 +117,7 @@ def test_player_steps_plays_and_pauses(serve, page, recording):
     controls["Play/Pause"].click()
     page.wait_for_timeout(400)
     controls["Play/Pause"].click()
-    paused_at = frame_number(page)
+    paused_at = settled_frame_number(page)
     page.wait_for_timeout(600)
     assert frame_number(page) == paused_at > 5  # it moved, then stopped
     controls["Replay"].click()

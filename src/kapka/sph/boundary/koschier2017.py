@@ -373,13 +373,14 @@ def box_integral(x0, x1, x2, lo, hi, inv_h, F, G, dimension, with_gradient):
 def psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, with_gradient):
     """Psi and grad Psi at one point: 1 minus the integral over the container's inside (box
     0, sign -1), plus the obstacles' (sign +1) and minus their overlaps' (-1)."""
+    y0, y1, y2 = np.float64(x0), np.float64(x1), np.float64(x2)  # box_integral compiles once
     psi = 1.0
     g0 = 0.0
     g1 = 0.0
     g2 = 0.0
     for k in range(sign.shape[0]):
         part, p0, p1, p2 = box_integral(
-            x0, x1, x2, lower[k], upper[k], inv_h, F, G, dimension, with_gradient
+            y0, y1, y2, lower[k], upper[k], inv_h, F, G, dimension, with_gradient
         )
         psi += sign[k] * part
         g0 += sign[k] * p0
@@ -516,7 +517,8 @@ def wall_force_of(
     i = near[m]
     x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
     v0, v1, v2 = v[i, 0], v[i, 1], v[i, 2]
-    psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, True)
+    gradient = dimension > 0  # True as a plain bool: psi_at compiles once for every caller
+    psi, d0, d1, d2 = psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, gradient)
     weight = 0.0  # the faces' half-space psi, to scale their moments to Psi
     t0 = 0.0  # sum of the faces' tangential T0, and of each axis' normal excess
     e0x = 0.0  # each axis' normal excess T0_n - T0_t

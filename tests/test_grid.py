@@ -55,6 +55,31 @@ def test_grid_search_equals_brute_force(cloud):
     assert found == brute_force(sorted_points, sorted_points, h)
 
 
+@settings(max_examples=30, deadline=None)
+@given(
+    st.sampled_from([2, 3]),
+    st.sampled_from([1 / 2, 1 / 3, 1 / 4, 0.37]),
+    st.sampled_from([0.0, 0.5, 0.013]),
+)
+def test_grid_search_equals_brute_force_on_lattices_on_the_cell_faces(dimension, spacing, shift):
+    """Lattices as scenes start from them: spacings a fraction of h, points on the cells'
+    faces and pairs at exactly h."""
+    h = 0.1
+    axis = (np.arange(12) + shift) * spacing * h
+    grids = np.meshgrid(*[axis] * dimension, indexing="ij")
+    x = np.zeros((grids[0].size, 3))
+    for a in range(dimension):
+        x[:, a] = grids[a].ravel()
+    x = x.astype(np.float32)
+    upper = [float(axis[-1]) + 1e-6] * dimension
+    sorted_points, found, inside = grid_neighbours(x, h, dimension, [0.0] * dimension, upper)
+    assert inside.all()
+    # a pair at exactly h is in or out by the rounding of its float32 distance: either is right
+    inner = brute_force(sorted_points, sorted_points, h * (1 - 1e-5))
+    outer = brute_force(sorted_points, sorted_points, h * (1 + 1e-5))
+    assert all(a <= f <= b for a, f, b in zip(inner, found, outer, strict=True))
+
+
 def test_points_outside_the_domain_are_flagged_not_indexed():
     geometry = GridGeometry.covering([0, 0, 0], [1, 1, 1], 0.25, 3)
     search = NeighbourSearch(geometry, 0.5)

@@ -10,7 +10,9 @@ the 3^d cells around its own. kapka splits each of them in two per axis (cell si
 2 cells): a query then scans 5^3 half-cells, a volume of (2.5 h)^3 instead of (3 h)^3, and finds
 the same neighbours with 42% fewer distance tests. Measured on the 100k-particle 3D dam break
 (2 cores): neighbour lists in 18.6 ms plus 2.7 ms sort, against 29.5 ms plus 1.0 ms with cells
-of size h.
+of size h. Culling further does not pay: trimming each column's run to the cells within h (a
+square root per column) made the search 1.7x slower, and skipping the columns farther than h
+(a seventh of them) gained 2%, within the noise (same dam break, same runs).
 
 Positions are always stored with three components; a 2D problem has z = 0 and n_z = 1.
 

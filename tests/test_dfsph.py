@@ -79,12 +79,15 @@ def test_alpha_is_the_response_to_its_own_kappa_next_to_a_wall():
 
 
 def test_a_column_released_from_its_hydrostatic_pressure_is_not_kicked_at_the_walls():
-    """Martin & Moyce's column without viscosity at a/100, started from rho0 g (H - y): the
-    first step moves nothing faster than 3 g dt (measured: 1.6 g dt). With the walls pushing
-    a particle with its own kappa alone (SPlisHSPlasH's walls), half the push of the fluid on
-    the other side, the layers on the floor and the back wall were pushed into them
-    (6.8 g dt), the corner particle reached 0.2 m/s by the second step, and the run failed
-    its energy check at step 18."""
+    """Martin & Moyce's column without viscosity at a/100, started from rho0 g (H - y). In the
+    first step nothing moves faster than the released column's initial acceleration on its
+    free face at the lowest particle, the potential flow's (Penney & Thornhill 1952), times dt
+    (3.52 g dt at y = a/200; measured 3.11 g dt, the fastest particle there), and nothing
+    moves into the floor or the back wall faster than g dt (measured 0.93 and 0.17 g dt). With
+    the walls pushing a particle with its own kappa alone (SPlisHSPlasH's walls), half the
+    push of the fluid on the other side, the layers on the floor and the back wall were pushed
+    into them (6.8 g dt), the corner particle reached 0.2 m/s by the second step, and the run
+    failed its energy check at step 18."""
     a = 0.05715
     scene = kapka.load_scene(
         "dam_break_2d",
@@ -100,8 +103,18 @@ def test_a_column_released_from_its_hydrostatic_pressure_is_not_kicked_at_the_wa
     # it starts from the column's pressure, capped by the distance a to its free face
     assert sim.p.max() > 0.9 * 1000 * 9.81 * a
     dt = sim.step()
-    speed = np.linalg.norm(sim.v, axis=1)
-    assert speed.max() < 3 * 9.81 * dt
+    # the potential flow's acceleration on the free face of a column H tall and L wide at the
+    # height y of the lowest particle: (4 g / pi) sum_n tanh(k_n L) cos(k_n y) / (2n + 1),
+    # k_n = (2n + 1) pi / 2H, whose sum at L -> infinity is (2 g / pi) ln cot(pi y / 4H)
+    g, y, height, width = 9.81, sim.diameter / 2, 2 * a, a
+    n = np.arange(50)
+    k = (2 * n + 1) * np.pi / (2 * height)
+    face = 2 * g / np.pi * np.log(1 / np.tan(np.pi * y / (4 * height)))
+    face -= 4 * g / np.pi * np.sum((1 - np.tanh(k * width)) * np.cos(k * y) / (2 * n + 1))
+    assert np.linalg.norm(sim.v, axis=1).max() < face * dt
+    at_floor, at_back = sim.x[:, 1] < 2 * sim.diameter, sim.x[:, 0] < 2 * sim.diameter
+    assert -sim.v[at_floor, 1].min() < g * dt
+    assert -sim.v[at_back, 0].min() < g * dt
 
 
 def test_density_and_divergence_solvers_reach_their_tolerances():

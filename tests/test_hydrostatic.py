@@ -167,6 +167,7 @@ def test_a_square_column_released_at_rest_is_not_thrown_up_by_its_pressure_solve
 @pytest.mark.xfail(strict=True, reason="DFSPH rebuilds half its pressure a step (issue 11)")
 def test_the_first_steps_of_a_collapsing_square_column_converge(square_column_collapse):
     """The density solver, started from half the last step's kappa (kapka.sph.solvers.dfsph),
-    needs 100-514 iterations in steps 4 to 10 of this 100-layer column to reach 0.01%."""
+    needs 100-514 iterations in steps 4 to 10 of this 100-layer column to reach 0.01%: more
+    than SPlisHSPlasH's cap of 100 (kapka's, 1000, lets deep columns converge)."""
     sim, _, _, iterations = square_column_collapse
-    assert iterations[:10].max() < sim.solver.settings.max_iterations
+    assert iterations[:10].max() < 100

@@ -30,10 +30,9 @@ def test_quick_validation_writes_a_report_and_passes(tmp_path, scheduler):
         assert (tmp_path / name).stat().st_size > 10_000
         assert f"]({name})" in report
     verdicts = {r.title: r for r in results}
-    hydrostatic = verdicts["Hydrostatic column"].table  # 2%, floor and probe included
-    assert all(row.endswith("| pass |") for row in hydrostatic if "| wcsph |" in row)
-    assert all(row.endswith("| pass |") for row in hydrostatic if "| iisph |" in row)
-    # DFSPH's 20-layer columns read 4-5% off: their solves run into the cap (issue 11)
+    # every solver within 2%, floor layer and probe included (DFSPH's 20-layer columns read
+    # 4-5% off while its solves stopped at 100 iterations)
+    assert verdicts["Hydrostatic column"].passed
     assert verdicts["2D dam break (Martin & Moyce 1952)"].passed  # front, residual within 10%
     assert verdicts["Poiseuille flow (Morris et al. 1997)"].passed  # profile within 2%
     energy = verdicts["Energy without viscosity"].table

@@ -35,7 +35,7 @@ hydrostatic, speeds up to 0.4 m/s, its pressure profile 20% off); started from h
 solve approaches its kappa from below and the column rests (below 1.4 cm/s, within 1.9% of rho0
 g (H - y)). The price is the half rebuilt every step: the 40-layer column takes 82 iterations a
 step (10 carried whole), the square column of Martin & Moyce collapsing at a/100 250 (35; up to
-514 in its first steps, which therefore run into the 100-iteration cap), the 3D dam break of
+514 in its first steps), the 3D dam break of
 ``kapka validate`` at the 0.01% default 58 (16) and 2.6 times the wall time, SPlisHSPlasH's 30k
 dam break at 0.05% 3.2 (2.2). ``dfsph.warm_start`` = 1 carries it whole, for speed where
 pressures next to walls and fluid at rest do not matter. Nothing is carried at the free surface
@@ -45,7 +45,12 @@ is p_i = rho0 (kappa_i of the density solver + kappa_i of the divergence solver)
 
 When the density solver runs out of iterations the step is rejected and halved (pressure could
 not spread through the fluid within one step of this size); afterwards the step grows back by
-at most 1.5x a step until the cap passes ``simulation.max_time_step``.
+at most 1.5x a step until the cap passes ``simulation.max_time_step``. The iteration cap is
+1000, not SPlisHSPlasH's 100: at 100 the 20-layer 3D column of ``kapka validate --quick``
+(about 260 iterations a step) ran into it every step and its steps were halved: 899 steps
+and 162,954 iterations (101.7 s) against 509 and 112,089 (75.4 s), its pressures 3.9% off
+against 1.55%; a halved step does not spread pressure through a deep column in fewer
+iterations.
 """
 
 from __future__ import annotations
@@ -100,7 +105,9 @@ class DFSPHSettings:
         low=0.0,
         low_open=True,
     )
-    max_iterations: int = setting(100, "", "iterations at most, per solver and step", low=1)
+    max_iterations: int = setting(
+        1000, "", "iterations at most, per solver and step (section 4: why so many)", low=1
+    )
     divergence_solver: bool = setting(True, "", "run the divergence solver")
     linear_solver: str = setting(
         "jacobi",

@@ -6,7 +6,7 @@ import pytest
 import kapka
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.incompressible import IncompressibleSolver
-from kapka.validate import caliper_ratio, reference_table
+from kapka.validate import caliper_ratio, front_convergence, reference_table
 
 
 @pytest.mark.slow
@@ -79,6 +79,20 @@ def test_dam_break_front_follows_martin_moyce_1952(solver):
     assert error.max() < 0.10, (
         f"front off by {100 * error.max():.1f}% at T = {t_ref[error.argmax()]}"
     )
+
+
+def test_front_convergence_finds_the_order_and_the_limit_of_a_converging_sequence():
+    """Fronts Z* + C s^p at spacings s, s/2, s/4: the order p and the limit Z* come back (to
+    the 1% the relative changes' differing denominators allow); a change that grows gives no
+    limit."""
+    limit = np.array([1.4, 2.1, 3.0])
+    fronts = [limit + 0.2 * s**1.5 for s in (1.0, 0.5, 0.25)]
+    changes, order, found = front_convergence(fronts)
+    assert changes[1] < changes[0]
+    assert order == pytest.approx(1.5, rel=0.01)
+    assert found == pytest.approx(limit, rel=1e-3)
+    assert front_convergence(fronts[::-1])[2] is None  # coarsening: no limit
+    assert front_convergence(fronts[:2])[2] is None  # two resolutions: none either
 
 
 @pytest.mark.slow

@@ -218,11 +218,28 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
 # ----------------------------------------------------------------------------- dam break
 
 
+def front_convergence(fronts: list[np.ndarray]) -> tuple[list[float], float, np.ndarray | None]:
+    """Self-convergence of fronts at the same times, one array per resolution, each twice as
+    fine as the one before: the largest relative change from each to the next, the order
+    p = log2(e_1 / e_2) of the last two largest changes e and the Richardson limit
+    Z_fine + (Z_fine - Z_mid) / (2^p - 1) (NaN and None with fewer than three, or with a
+    change that did not shrink)."""
+    pairs = list(zip(fronts[:-1], fronts[1:], strict=True))
+    changes = [float(np.max(np.abs(f / c - 1))) for c, f in pairs]
+    steps = [float(np.max(np.abs(f - c))) for c, f in pairs]
+    if len(steps) < 2 or not 0 < steps[-1] < steps[-2]:
+        return changes, math.nan, None
+    order = math.log2(steps[-2] / steps[-1])
+    fine, mid = fronts[-1], fronts[-2]
+    return changes, order, fine + (fine - mid) / (2**order - 1)
+
+
 def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     """Martin & Moyce (1952), n^2 = 2: surge front Z(T) and residual column H(tau), every
     solver at three resolutions (two for --quick). Pass: front within 10% for T in [0.5, 2.5]
-    after the gate delay (the unshifted error is reported too) and the residual column within
-    10%."""
+    after the gate delay (the unshifted error is reported too), the residual column within
+    10%, and, with three resolutions, each solver's front changing less from a/50 to a/100
+    than from a/25 to a/50 (:func:`front_convergence`)."""
     plt = _plt()
     front_ref = reference_table("mm1952_n2eq2_a2.25in_front_table2.csv")
     height_ref = reference_table("mm1952_n2eq2_a2.25in_height_table6.csv")
@@ -231,9 +248,11 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     fig, (ax_front, ax_height) = plt.subplots(1, 2, figsize=(13, 4.8))
     ax_front.plot(front_ref[:, 0], front_ref[:, 1], "ks", label="Martin & Moyce 1952")
     ax_height.plot(height_ref[:, 0], height_ref[:, 1], "ks", label="Martin & Moyce 1952")
-    rows, passed = [], True
+    rows, passed, limit_leads = [], True, []
     window = (front_ref[:, 0] >= 0.5) & (front_ref[:, 0] <= 2.5)
+    t_ref, z_ref = front_ref[window].T
     for solver in SOLVERS:
+        at_reference = []  # the front at the table's times, one row per resolution
         for n in resolutions:
             scene = load_scene(
                 "dam_break_2d",
@@ -255,28 +274,45 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
             stats, _, failure = _run(scene, on_frame)
             t = np.array(times)
             big_t, tau = t * math.sqrt(2 * g / a), t * math.sqrt(g / a)
-            t_ref, z_ref = front_ref[window].T
-            shifted = np.abs(np.interp(t_ref - MM_SHIFT, big_t, fronts) - z_ref) / z_ref
+            at_reference.append(np.interp(t_ref - MM_SHIFT, big_t, fronts))
+            shifted = np.abs(at_reference[-1] - z_ref) / z_ref
             raw = np.abs(np.interp(t_ref, big_t, fronts) - z_ref) / z_ref
             h_mask = height_ref[:, 0] <= tau[-1]
             h_err = (
                 np.abs(np.interp(height_ref[h_mask, 0], tau, heights) - height_ref[h_mask, 1])
                 / height_ref[h_mask, 1]
             )
-            ok = shifted.max() < 0.10 and h_err.max(initial=0.0) < 0.10 and not failure
+            changes, order, limit = front_convergence(at_reference)
+            change = f"{100 * changes[-1]:.1f}%" if changes else "-"
+            converging = len(changes) < 2 or not math.isnan(order)
+            ok = (
+                shifted.max() < 0.10
+                and h_err.max(initial=0.0) < 0.10
+                and converging
+                and not failure
+            )
             passed &= ok
             label = f"{solver.upper()} a/{n}"
             verdict = _verdict(ok, failure)
             rows.append(
                 f"| {solver} | a/{n} ({stats.particles:,}) | {100 * shifted.max():.1f}% |"
-                f" {100 * raw.max():.1f}% | {100 * h_err.max(initial=0.0):.1f}% | {verdict} |"
+                f" {100 * raw.max():.1f}% | {change} | {100 * h_err.max(initial=0.0):.1f}% |"
+                f" {verdict} |"
             )
             log(
                 f"  dam break {label}: front error {100 * shifted.max():.1f}% "
-                f"(unshifted {100 * raw.max():.1f}%) ({time.perf_counter() - t0:.0f} s)"
+                f"(unshifted {100 * raw.max():.1f}%, change {change}) "
+                f"({time.perf_counter() - t0:.0f} s)"
             )
             ax_front.plot(big_t + MM_SHIFT, fronts, label=label)
             ax_height.plot(tau, heights, label=label)
+        if limit is not None:
+            error = np.abs(limit - z_ref) / z_ref
+            limit_leads.append(error.max() > shifted.max())
+            rows.append(
+                f"| {solver} | limit (Richardson, order {order:.2f}) | {100 * error.max():.1f}% "
+                f"(T = {t_ref[error.argmax()]:.2f}) | - | - | - | - |"
+            )
     ax_front.set(
         xlabel="T = t sqrt(2g/a) (+ 0.175 gate delay)",
         ylabel="Z = z/a",
@@ -296,13 +332,13 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     return CaseResult(
         "2D dam break (Martin & Moyce 1952)",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: surge front within 10% for T in [0.5, 2.5] and "
-        "residual column within 10%",
+        f"{'PASS' if passed else 'FAIL'}: surge front within 10% for T in [0.5, 2.5], "
+        "residual column within 10%, fronts converging with resolution",
         "dam_break.png",
         [
             "| solver | resolution (particles) | front error (gate delay applied) | front error "
-            "(raw) | residual height error | verdict |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "(raw) | front change from the coarser | residual height error | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
         "Martin & Moyce released the column with a gate that took a finite time; like Lethe's "
@@ -310,8 +346,17 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
         "height is measured by a height probe at x = a/40. The walls take water's viscosity "
         "(no slip at their surface); the fluid's 1e-4 m^2/s is a numerical viscosity. With the "
         "walls at that 1e-4 as well, their boundary layer held the column at the back wall "
-        "(residual error 71% / 118% at a/50 / a/100 under WCSPH). The front leads the "
-        "experiment more the finer the particles (issue 11 asks for 5% at a/100).",
+        "(residual error 71% / 118% at a/50 / a/100 under WCSPH). Front change: the largest "
+        "change of the front at the table's times from the next coarser resolution, relative; "
+        "the limit row extrapolates the three resolutions to zero spacing (Richardson, with "
+        "the order their changes show)."
+        + (
+            " Every solver's limit is farther from the experiment than its a/100 run: the gap "
+            "that remains is the model's (the gate's opening, a dry floor's contact line), not "
+            "the resolution's (issue 11 asks for 5% at a/100)."
+            if limit_leads and all(limit_leads)
+            else ""
+        ),
     )
 
 

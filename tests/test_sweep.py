@@ -1,7 +1,11 @@
-"""kapka sweep on a local Dask cluster: the cases, the summary, resuming, a worker killed."""
+"""kapka sweep on a local Dask cluster: the cases, the summary, resuming, a worker killed, the
+workers' share of the cores."""
 
 import os
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 
@@ -11,6 +15,7 @@ import pytest
 from helpers import assert_one_line_error, kapka_cli
 
 import kapka
+from kapka.cluster import local_layout
 from kapka.sweeps import Case, combinations, parse_vary, tries
 
 pytest.importorskip("distributed")
@@ -146,3 +151,51 @@ def test_bad_sweeps_are_one_line_errors_before_anything_runs(tmp_path, args, fra
 def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path, command):
     result = kapka_cli(*command, "--scheduler", "tcp://127.0.0.1:9", cwd=tmp_path)
     assert_one_line_error(result, "--scheduler tcp://127.0.0.1:9: cannot connect")
+
+
+def test_a_local_workers_threads_survive_a_compile_after_its_pool_started(tmp_path):
+    """A parent without NUMBA_NUM_THREADS whose main module imports Numba: the local cluster's
+    workers import it before their environment is set, so their pools start at the cores'
+    count. A task takes its share of the cores (kapka.cluster.share_cores), runs a cached
+    parallel kernel, then compiles a new one; with the share passed as NUMBA_NUM_THREADS that
+    compile raised "Cannot set NUMBA_NUM_THREADS ... once the threads have been launched"."""
+    script = tmp_path / "main.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import numba
+            import numpy as np
+
+            from kapka.cluster import dask_client, share_cores
+
+
+            def task():
+                from kapka.sph.array_ops import zero_values
+
+                share_cores()
+                zero_values(np.ones(10, np.float32))  # cached: starts the pool
+
+                @numba.njit(parallel=True)
+                def fresh(x):
+                    total = 0.0
+                    for i in numba.prange(x.shape[0]):
+                        total += x[i]
+                    return total
+
+                return fresh(np.ones(5)), numba.get_num_threads()
+
+
+            if __name__ == "__main__":
+                with dask_client(tasks=2) as client:
+                    for future in [client.submit(task, pure=False) for _ in range(2)]:
+                        print(*future.result())
+            """
+        )
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    share = local_layout(2)[1]
+    assert done.stdout.split() == ["5.0", str(share)] * 2

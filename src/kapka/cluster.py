@@ -3,7 +3,7 @@
 ``kapka sweep`` and ``kapka validate --scheduler`` hand their runs to :func:`dask_client`'s
 client as tasks. A local cluster is sized to the machine without oversubscription: a worker
 process per run up to the number of cores, one Dask thread per worker (a run is one task),
-and the cores shared out among the workers' Numba thread pools (NUMBA_NUM_THREADS).
+and the cores shared out among the workers' Numba threads (:func:`share_cores`).
 
 A task whose worker dies (killed, out of memory) is run once more, on a worker the nanny
 started anew or another one; if that worker dies too, the task fails with Dask's KilledWorker
@@ -21,6 +21,7 @@ import os
 
 ALLOWED_FAILURES = 1  # worker deaths a task survives: it runs at most twice
 RETRIES = 1  # reruns of a task that raised
+THREADS_VARIABLE = "KAPKA_WORKER_THREADS"  # a local worker's share of the cores
 
 
 class ClusterError(RuntimeError):
@@ -71,12 +72,29 @@ def dask_client(scheduler: str | None = None, workers: int | None = None, tasks:
             n_workers=count,
             threads_per_worker=1,
             processes=True,
-            env={"NUMBA_NUM_THREADS": str(threads)},
+            env={THREADS_VARIABLE: str(threads)},
             dashboard_address=":0",
             silence_logs=logging.ERROR,
         )
         with cluster, distributed.Client(cluster) as client:
             yield client
+
+
+def share_cores() -> None:
+    """Numba's threads in a task on a worker of :func:`dask_client`'s local cluster: its
+    share of the cores (THREADS_VARIABLE), set with ``numba.set_num_threads``.
+
+    The share is not passed as NUMBA_NUM_THREADS: a spawned worker imports its parent's main
+    module, and with it Numba, before the nanny sets the worker's environment, so a cached
+    parallel kernel launched Numba's pool at the cores' count, and the first compile after
+    that read the new NUMBA_NUM_THREADS and raised "Cannot set NUMBA_NUM_THREADS to a
+    different value once the threads have been launched" (tests/test_sweep.py); two workers
+    of a thread per core each also ran 6-20x slower than one at a time."""
+    wanted = int(os.environ.get(THREADS_VARIABLE, 0) or 0)
+    if wanted > 0:
+        import numba
+
+        numba.set_num_threads(min(wanted, numba.config.NUMBA_NUM_THREADS))
 
 
 def dashboard(client) -> str:

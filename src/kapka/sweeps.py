@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cluster import RETRIES, dashboard, dask_client, failure
+from .cluster import RETRIES, dashboard, dask_client, failure, share_cores
 from .files import atomic_output
 from .recording import Recording, RecordingError
 from .scene import Scene, load_scene
@@ -154,25 +154,13 @@ def run_case(case: Case, out: str) -> None:
     out = Path(out)
     if completed(case, out):
         return
-    _share_cores()
+    share_cores()
     with case.tries_path(out).open("a") as tries:
         tries.write(f"{os.getpid()}\n")
     try:
         simulate(case.scene, case.path(out), force=True)
     except SimulationBlowup:
         pass
-
-
-def _share_cores() -> None:
-    """Numba's threads as the worker's NUMBA_NUM_THREADS says (kapka.cluster). Workers of a
-    local cluster started by the ``kapka`` command ran a thread per core all the same (Numba
-    imported before the variable took effect, it seems): two of them on two cores ran a case
-    6-20x slower than one at a time, measured; with this, as fast."""
-    import numba
-
-    wanted = int(os.environ.get("NUMBA_NUM_THREADS", 0) or 0)
-    if 0 < wanted < numba.get_num_threads():
-        numba.set_num_threads(wanted)
 
 
 def tries(case: Case, out: Path) -> list[int]:

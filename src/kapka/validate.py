@@ -743,8 +743,10 @@ def run_case(
     name: str, out: Path, quick: bool, device: str, log: Callable[[str], None] | None = None
 ) -> CaseResult:
     """The validation case ``name`` (of CASES) on ``device``."""
+    from .cluster import share_cores
     from .sph.targets import GpuUnavailable
 
+    share_cores()  # on a local cluster's worker: its share of the cores
     case = {c.__name__: c for c in CASES}[name]
     title = name.replace("_", " ")
     lines = []

@@ -351,9 +351,10 @@ def dam_break(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
         "the limit row extrapolates the three resolutions to zero spacing (Richardson, with "
         "the order their changes show)."
         + (
-            " Every solver's limit is farther from the experiment than its a/100 run: the gap "
-            "that remains is the model's (the gate's opening, a dry floor's contact line), not "
-            "the resolution's (issue 11 asks for 5% at a/100)."
+            " Every solver's limit is farther from the experiment than its finest run: what "
+            "remains is a difference between the model and the experiment, not the resolution; "
+            "it is largest early (the limit rows' T), while the gate opens, which a constant "
+            "shift only approximates (issue 11 asks for 5% at a/100)."
             if limit_leads and all(limit_leads)
             else ""
         ),

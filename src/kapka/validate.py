@@ -206,12 +206,12 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
         "DFSPH's and IISPH's walls are the fluid's mirror image with WCSPH's hydrostatic head "
         "(kapka.sph.solvers.pressure_terms); DFSPH's pressure is rho0 times its solvers' "
-        "kappa. IISPH's 3D column moves at its 0.1% default tolerance and reads up to 9.5% "
-        "off at its floor (1.4% at iisph.max_error = 3e-4, the manual). The floor probe is the "
-        "Shepard-normalised wall point rule of kapka.sph.probes; in 2D it reads the first two "
-        "layers, whose pressures near the density map's floor alternate (about -2% and +5% "
-        "at the probe in the 2D column under DFSPH, while the floor layer across the column "
-        "averages within 1%) (issue 11).",
+        "kappa. IISPH's 3D column moves at its 0.1% default tolerance and reads 9.5-36% off "
+        "at its floor from run to run (1.4% at iisph.max_error = 3e-4, the manual). The floor "
+        "probe is the Shepard-normalised wall point rule of kapka.sph.probes; in 2D it reads "
+        "the first two layers, whose pressures near the density map's floor alternate (about "
+        "-2% and +5% at the probe in the 2D column under DFSPH, while the floor layer across "
+        "the column averages within 1%) (issue 11).",
     )
 
 

@@ -146,10 +146,12 @@ def test_bench_measures_every_registered_solver():
     from kapka.sph.solvers import SOLVERS
 
     args = ["--particles", "3000", "--steps", "3", "--seconds", "0.02", "--no-compile-timing"]
-    run = kapka_cli("bench", *args, "--baseline-seconds", "0")
+    run = kapka_cli("bench", *args, "--baseline-seconds", "0", "--settle", "0.05")
     assert run.returncode == 0, run.stderr
     for name in SOLVERS:
         assert f"{name.upper():<6}kapka" in run.stdout
+    assert "WCSPH's from t = 0.05 s" in run.stdout
+    assert run.stdout.count("full neighbour searches") == len(SOLVERS)
     assert "s per simulated second" in run.stdout and "(0 steps" not in run.stdout
 
 
@@ -184,7 +186,8 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
     [
         (["--particles", "0"], "--particles must be at least 100"),
         (["--steps", "0"], "--steps at least 1"),
-        (["--seconds", "-1"], "--seconds and --baseline-seconds must be"),
+        (["--seconds", "-1"], "--seconds, --baseline-seconds and --settle must be"),
+        (["--settle", "-0.1"], "--seconds, --baseline-seconds and --settle must be"),
         (["--records", "/no/such/folder/records.jsonl"], "cannot write"),
     ],
 )

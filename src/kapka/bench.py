@@ -28,9 +28,12 @@ def radius_for(particles: int) -> float:
     return 0.5 * (COLUMN_VOLUME / particles) ** (1 / 3)
 
 
-def measure_kapka(particles: int, steps: int, solver: str = "wcsph", device: str = "cpu") -> dict:
+def measure_kapka(
+    particles: int, steps: int, solver: str = "wcsph", device: str = "cpu", settle: float = 0.0
+) -> dict:
     """Median step time of ``solver`` and its phases for the dam break (in this process), on
-    ``device`` (cpu or cuda), and the wall time per simulated second of the timed steps."""
+    ``device`` (cpu or cuda), after ``settle`` simulated seconds of the flow, and the wall
+    time per simulated second of the timed steps."""
     import resource
 
     from .runner import new_simulation
@@ -44,8 +47,11 @@ def measure_kapka(particles: int, steps: int, solver: str = "wcsph", device: str
     }
     sim = new_simulation(load_scene("dam_break", overrides))
     sim.compute_initial_density()
+    while sim.time < settle:
+        sim.step()
     for _ in range(WARMUP_STEPS):
         sim.step()
+    searches = sim.lists.builds
     step_times, phase_times = [], {p: [] for p in PHASES}
     started, dts = sim.time, []
     for _ in range(steps):
@@ -65,6 +71,9 @@ def measure_kapka(particles: int, steps: int, solver: str = "wcsph", device: str
         "particle_steps_per_s": sim.particle_count / median,
         "wall_per_sim_s": sum(step_times) / (sim.time - started),
         "dt_range": [min(dts), max(dts)],
+        "settle": settle,
+        # full neighbour searches a step (kapka.sph.verlet; a GPU run searches every step)
+        "searches_per_step": (sim.lists.builds - searches) / steps if device == "cpu" else 1.0,
         "peak_memory_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -183,6 +192,7 @@ def run_benchmark(
     max_error: float = 5e-4,
     baseline_seconds: float = 0.3,
     records: Path = Path("bench-records.jsonl"),
+    settle: float = 0.2,
 ) -> list[dict]:
     """Measure and print; returns the rows."""
     import numba
@@ -194,7 +204,9 @@ def run_benchmark(
     incompressible = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
     print(
         f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
-        f"{WARMUP_STEPS} warm-up steps, median per step; {', '.join(incompressible)}: the "
+        f"{WARMUP_STEPS} warm-up steps, median per step, WCSPH's from t = {settle:g} s (the "
+        f"falling column's flow, where its neighbour lists last a few steps), the others' "
+        f"from the start; {', '.join(incompressible)}: the "
         f"first {seconds} s simulated at {100 * max_error:g}% average density error; Numba "
         f"{numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads"
     )
@@ -207,7 +219,7 @@ def run_benchmark(
     for n in sizes:
         row = {"target": n}
         for solver in SOLVERS:
-            k = _child("measure_kapka", n, steps, solver)
+            k = _child("measure_kapka", n, steps, solver, "cpu", settle if solver == "wcsph" else 0)
             row[solver] = k
             ph = k["phases_ms"]
             if len(row) == 2:  # after the first solver: the scene's sizes
@@ -219,7 +231,8 @@ def run_benchmark(
                 f"{k['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s  "
                 f"peak memory {k['peak_memory_mb']:.0f} MB"
             )
-            print("    " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in ph.items() if ms > 0))
+            phases = ", ".join(f"{name} {ms:.2f} ms" for name, ms in ph.items() if ms > 0)
+            print(f"    {phases}; full neighbour searches {k['searches_per_step']:.2f} a step")
         for solver in incompressible if seconds > 0 else ():
             d = _child("measure_kapka_seconds", n, seconds, max_error, solver)
             row[f"{solver}_seconds"] = d

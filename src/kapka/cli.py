@@ -210,6 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds of the DFSPH and IISPH cost runs (0 skips them)",
     )
     bench.add_argument(
+        "--settle",
+        type=float,
+        default=0.2,
+        help="simulated seconds of the dam break before WCSPH's timed steps (0: from the "
+        "block at rest, where its neighbour lists never need a fresh search)",
+    )
+    bench.add_argument(
         "--no-compile-timing", action="store_true", help="skip the cold and warm start measurements"
     )
     bench.add_argument(
@@ -862,8 +869,8 @@ def cmd_bench(args) -> int:
         _require_gpu()
         run_gpu_benchmark(args.particles, args.steps)
         return 0
-    if args.seconds < 0 or args.baseline_seconds < 0:
-        raise UserError("--seconds and --baseline-seconds must be 0 (skip) or positive")
+    if args.seconds < 0 or args.baseline_seconds < 0 or args.settle < 0:
+        raise UserError("--seconds, --baseline-seconds and --settle must be 0 or positive")
     if args.baseline_seconds > 0:
         try:  # fail now, not after the first measurements
             with open(args.records, "a"):
@@ -877,6 +884,7 @@ def cmd_bench(args) -> int:
         seconds=args.seconds,
         baseline_seconds=args.baseline_seconds,
         records=Path(args.records),
+        settle=args.settle,
     )
     return 0
 

@@ -31,6 +31,7 @@ from .sph.solvers import SOLVERS
 from .sph.surface_tension import SURFACE_TENSIONS
 from .sph.targets import empty
 from .sph.time_step import max_norms, stable_time_step
+from .sph.verlet import VerletLists
 from .sph.viscosity import lattice_normalization
 
 PHASES = ("neighbours", "density", "forces", "pressure solve", "integrate")
@@ -268,6 +269,9 @@ class Simulation:
             self.boundary = Combined(self.boundary, self.body_walls)
         solver = SOLVERS[scene.simulation.solver]
         self.solver = solver(self, scene.solver_settings(solver.name))
+        # the fluid's own lists, kept over steps by the solver's skin (kapka.sph.verlet);
+        # fluid_search finds the probes' neighbours
+        self.lists = VerletLists(lower, upper, d, self.h, solver.neighbour_skin, self.period)
         if has_meshes:  # the fluid keeps its distance from the meshes
             self._clear_of_meshes(meshes.CLEARANCE * diameter)
         if self.bodies:  # and from the bodies, out of which it is taken
@@ -317,11 +321,16 @@ class Simulation:
 
     def find_neighbours(self) -> None:
         """Sort the particles by grid cell (removing any that left the domain; the solver's
-        carried arrays follow) and find the fluid and wall neighbours of every particle."""
+        carried arrays follow) and find the fluid and wall neighbours of every particle; while
+        the last sort's lists still hold (kapka.sph.verlet), prune them instead."""
         self.stats.wall_crossings += self.particles_in_solids()
         if self.scene.outlets:
             self._outflow()
-        inside, order, start = self.fluid_search.sort(self.x)
+        if self.lists.current(self.x):
+            self.nbr, self.count = self.lists.prune(self.x, self.material)
+            self.boundary.find_neighbours(self.x)
+            return
+        inside, order, start = self.lists.sort(self.x)
         if not inside.all():
             self.stats.particles_lost += int((~inside).sum())
             self._check_lost()
@@ -336,7 +345,7 @@ class Simulation:
             values = getattr(self.solver, name)
             if values.shape[0] == order.shape[0]:
                 setattr(self.solver, name, values[order])
-        self.nbr, self.count = self.fluid_search.neighbours(self.x, self.x, start)
+        self.nbr, self.count = self.lists.build(self.x, start, self.material)
         self.boundary.find_neighbours(self.x)
 
     def _outflow(self) -> None:
@@ -684,7 +693,9 @@ class Simulation:
     def state(self, order: np.ndarray) -> dict:
         """What a continuation needs beyond the frame: per particle (in id ``order``) its
         place in memory and the solver's carried arrays, and the run's and the solver's
-        numbers."""
+        numbers. The next step searches its neighbours afresh, as a continuation's first
+        does, so that the two go on alike."""
+        self.lists.expire()
         st = self.stats
         values = {
             "start_time": self.start_time,

@@ -16,7 +16,8 @@ A solver declares, as class attributes:
 - ``carried``: names of its per-particle arrays that must follow the particles when sorted
   (its warm start), recorded with every frame as the state a continuation restores;
 - ``state_values``: the per-frame numbers of that state (:meth:`state` and :meth:`restore`);
-- ``couples_bodies``: whether a scene with rigid bodies may use it.
+- ``couples_bodies``: whether a scene with rigid bodies may use it;
+- ``neighbour_skin``: the skin of its neighbour lists, a fraction of h (kapka.sph.verlet).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class Solver:
     carried: ClassVar[tuple[str, ...]] = ()
     state_values: ClassVar[tuple[Field, ...]] = ()
     couples_bodies: ClassVar[bool] = False  # moves rigid bodies with the fluid (kapka.bodies)
+    neighbour_skin: ClassVar[float] = 0.0  # of the neighbour lists, in h (kapka.sph.verlet)
 
     def __init__(self, sim, settings=None):
         self.sim = sim

@@ -98,6 +98,9 @@ class WCSPH(Solver):
     title = "Becker & Teschner 2007"
     Settings = WCSPHSettings
     couples_bodies = True  # the fluid's own wall forces act back on the bodies, step for step
+    # its acoustic step moves a particle a few hundredths of h: a full neighbour search every
+    # few steps only (kapka.sph.verlet)
+    neighbour_skin = 0.1
 
     def __init__(self, sim, settings: WCSPHSettings | None = None):
         settings = settings or WCSPHSettings()

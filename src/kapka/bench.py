@@ -1,8 +1,9 @@
 """Engine benchmark: every solver's step on the 3D dam break, then kapka against SPlisHSPlasH.
 
 ``python bench/engine.py`` or ``kapka bench``. Each measurement runs in a fresh subprocess
-(so peak memory is per size and caches are under control) and prints medians over the timed
-steps. The comparison with SPlisHSPlasH runs its own bundled dam break as its users run it
+(so peak memory is per size and caches are under control) and prints means over the timed
+steps (WCSPH's full neighbour searches come every few steps: a median would leave them out).
+The comparison with SPlisHSPlasH runs its own bundled dam break as its users run it
 (kapka.bench_splishsplash) when ``pysplishsplash`` is installed (the ``bench`` extra).
 Figures, never pass/fail: these machines are shared and noisy.
 """
@@ -31,7 +32,7 @@ def radius_for(particles: int) -> float:
 def measure_kapka(
     particles: int, steps: int, solver: str = "wcsph", device: str = "cpu", settle: float = 0.0
 ) -> dict:
-    """Median step time of ``solver`` and its phases for the dam break (in this process), on
+    """Mean step time of ``solver`` and its phases for the dam break (in this process), on
     ``device`` (cpu or cuda), after ``settle`` simulated seconds of the flow, and the wall
     time per simulated second of the timed steps."""
     import resource
@@ -62,13 +63,14 @@ def measure_kapka(
         dts.append(sim.last_dt)
         for p in PHASES:
             phase_times[p].append(sim.stats.phase_time[p] - before[p])
-    median = statistics.median(step_times)
+    # the mean, not the median: WCSPH's full neighbour searches come every few steps only
+    mean = statistics.fmean(step_times)
     return {
         "particles": sim.particle_count,
         "boundary": int(sim.boundary_x.shape[0]),
-        "step_ms": 1e3 * median,
-        "phases_ms": {p: 1e3 * statistics.median(v) for p, v in phase_times.items()},
-        "particle_steps_per_s": sim.particle_count / median,
+        "step_ms": 1e3 * mean,
+        "phases_ms": {p: 1e3 * statistics.fmean(v) for p, v in phase_times.items()},
+        "particle_steps_per_s": sim.particle_count / mean,
         "wall_per_sim_s": sum(step_times) / (sim.time - started),
         "dt_range": [min(dts), max(dts)],
         "settle": settle,
@@ -163,7 +165,8 @@ def run_gpu_benchmark(sizes: list[int], steps: int) -> list[dict]:
 
     print(
         f"kapka GPU benchmark: 3D dam break, {steps} timed steps after {WARMUP_STEPS} warm-up "
-        f"steps, median per step; CPU: Numba {numba.__version__}, "
+        f"steps, mean per step (the CPU's WCSPH keeps its neighbour lists, from the start "
+        f"where it never searches afresh); CPU: Numba {numba.__version__}, "
         f"{numba.config.NUMBA_NUM_THREADS} threads"
     )
     rows = []
@@ -204,7 +207,7 @@ def run_benchmark(
     incompressible = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
     print(
         f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
-        f"{WARMUP_STEPS} warm-up steps, median per step, WCSPH's from t = {settle:g} s (the "
+        f"{WARMUP_STEPS} warm-up steps, mean per step, WCSPH's from t = {settle:g} s (the "
         f"falling column's flow, where its neighbour lists last a few steps), the others' "
         f"from the start; {', '.join(incompressible)}: the "
         f"first {seconds} s simulated at {100 * max_error:g}% average density error; Numba "

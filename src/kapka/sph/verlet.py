@@ -50,9 +50,9 @@ def largest_shift(x, x0):
     """The largest squared distance |x_i - x0_i|^2 (float64)."""
     most = 0.0
     for i in prange(x.shape[0]):
-        d0 = np.float64(x[i, 0]) - x0[i, 0]
-        d1 = np.float64(x[i, 1]) - x0[i, 1]
-        d2 = np.float64(x[i, 2]) - x0[i, 2]
+        d0 = np.float64(x[i, 0]) - np.float64(x0[i, 0])
+        d1 = np.float64(x[i, 1]) - np.float64(x0[i, 1])
+        d2 = np.float64(x[i, 2]) - np.float64(x0[i, 2])
         most = max(most, d0 * d0 + d1 * d1 + d2 * d2)
     return most
 
@@ -71,7 +71,7 @@ class VerletLists:
         self.search = NeighbourSearch(domain, radius, period=period)
         self.builds = 0  # full searches so far
         self._source: np.ndarray | None = None  # the positions array the lists belong to
-        self._built = np.zeros((0, 3))  # its values at the last full search
+        self._built = np.zeros((0, 3), np.float32)  # its values at the last full search
         self._outer = self._outer_count = None
         self._nbr = np.empty((0, 1), np.int32)
         self._count = np.zeros(0, np.int32)
@@ -101,7 +101,7 @@ class VerletLists:
         if self.skin == 0.0:
             return outer, outer_count
         self._source = x
-        self._built = x.astype(np.float64)
+        self._built = x.copy()
         self._outer, self._outer_count = outer, outer_count
         return self.prune(x, mat)
 

@@ -205,12 +205,13 @@ def run_benchmark(
     from .sph.solvers.incompressible import IncompressibleSolver
 
     incompressible = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
+    cost = f"the first {seconds} s simulated at {100 * max_error:g}% average density error"
     print(
         f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
         f"{WARMUP_STEPS} warm-up steps, mean per step, WCSPH's from t = {settle:g} s (the "
         f"falling column's flow, where its neighbour lists last a few steps), the others' "
-        f"from the start; {', '.join(incompressible)}: the "
-        f"first {seconds} s simulated at {100 * max_error:g}% average density error; Numba "
+        f"from the start; {', '.join(incompressible)}: "
+        f"{cost if seconds > 0 else 'no cost runs (--seconds 0)'}; Numba "
         f"{numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads"
     )
     if compile_timing:

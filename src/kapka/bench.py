@@ -205,10 +205,12 @@ def run_benchmark(
     from .sph.solvers.incompressible import IncompressibleSolver
 
     incompressible = [name for name, s in SOLVERS.items() if issubclass(s, IncompressibleSolver)]
+    kept = [name for name, s in SOLVERS.items() if s.neighbour_skin > 0]  # lists over steps
+    kept_names = ", ".join(name.upper() for name in kept)
     cost = f"the first {seconds} s simulated at {100 * max_error:g}% average density error"
     print(
         f"kapka engine benchmark: 3D dam break; every solver: {steps} timed steps after "
-        f"{WARMUP_STEPS} warm-up steps, mean per step, WCSPH's from t = {settle:g} s (the "
+        f"{WARMUP_STEPS} warm-up steps, mean per step, {kept_names}'s from t = {settle:g} s (the "
         f"falling column's flow, where its neighbour lists last a few steps), the others' "
         f"from the start; {', '.join(incompressible)}: "
         f"{cost if seconds > 0 else 'no cost runs (--seconds 0)'}; Numba "
@@ -223,7 +225,7 @@ def run_benchmark(
     for n in sizes:
         row = {"target": n}
         for solver in SOLVERS:
-            k = _child("measure_kapka", n, steps, solver, "cpu", settle if solver == "wcsph" else 0)
+            k = _child("measure_kapka", n, steps, solver, "cpu", settle if solver in kept else 0)
             row[solver] = k
             ph = k["phases_ms"]
             if len(row) == 2:  # after the first solver: the scene's sizes

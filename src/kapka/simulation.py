@@ -328,8 +328,12 @@ class Simulation:
             self._outflow()
         if self.lists.current(self.x):
             self.nbr, self.count = self.lists.prune(self.x, self.material)
-            self.boundary.find_neighbours(self.x)
-            return
+        else:
+            self._sort_and_search()
+        self.boundary.find_neighbours(self.x)
+
+    def _sort_and_search(self) -> None:
+        """The full search of :meth:`find_neighbours`: sort, reorder, list the fluid pairs."""
         inside, order, start = self.lists.sort(self.x)
         if not inside.all():
             self.stats.particles_lost += int((~inside).sum())
@@ -346,7 +350,6 @@ class Simulation:
             if values.shape[0] == order.shape[0]:
                 setattr(self.solver, name, values[order])
         self.nbr, self.count = self.lists.build(self.x, start, self.material)
-        self.boundary.find_neighbours(self.x)
 
     def _outflow(self) -> None:
         """Remove the particles inside an outlet, counting them and their energy as gone."""

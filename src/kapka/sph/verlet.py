@@ -80,7 +80,7 @@ class VerletLists:
         """Whether the lists of the last full search still hold every pair within h of the
         particles ``x``: the same particles in the same order (the same array, moved in
         place) and none farther than half the skin from where it was then."""
-        if self.skin == 0.0 or x is not self._source or x.shape != self._built.shape:
+        if self.skin == 0.0 or x is not self._source:
             return False
         return largest_shift(x, self._built) < (0.5 * self.skin * self.h) ** 2
 

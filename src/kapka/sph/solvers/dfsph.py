@@ -130,8 +130,8 @@ class DFSPHSettings:
 
 @njit(cache=True, fastmath=True, inline="always")
 def kappa_step_of(
-    i, v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha, kappa_total,
-    kappa_step
+    i, v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest, alpha,
+    kappa_total, kappa_step
 ):  # fmt: skip
     """One pass of a solver iteration for particle i: its source (the predicted compression
     rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
@@ -140,7 +140,7 @@ def kappa_step_of(
     relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2 (or / dt),
     kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
     scale = 1.0 / (dt * dt) if density else 1.0 / dt
-    rate = divergence_at(i, v, x, nbr, count, mat, wall_grad)
+    rate = divergence_at(i, v, x, nbr, count, mat, pair_grad, wall_grad)
     if density:
         source = rho_ratio[i] - 1.0 + dt * rate
     else:
@@ -153,15 +153,15 @@ def kappa_step_of(
 @two_targets(kappa_step_of, total="float64")
 @njit(cache=True, parallel=True, fastmath=True)
 def error_and_kappa_step(
-    v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha, kappa_total,
-    kappa_step
+    v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest, alpha,
+    kappa_total, kappa_step
 ):  # fmt: skip
     """:func:`kappa_step_of` every particle; returns the sum of the sources' positive parts."""
     error = 0.0
     for i in prange(v.shape[0]):
         error += kappa_step_of(
-            i, v, x, nbr, count, mat, wall_grad, rho_ratio, dt, density, fewest, alpha,
-            kappa_total, kappa_step
+            i, v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest,
+            alpha, kappa_total, kappa_step
         )  # fmt: skip
     return error
 

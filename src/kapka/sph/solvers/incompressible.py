@@ -26,6 +26,7 @@ class IncompressibleSolver(Solver):
         self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
         self.alpha = np.zeros(0, np.float32)
         self.wall_grad = np.empty((0, 3), np.float32)  # 2 sum_b V_b grad W_ib per particle
+        self.pair_grad = np.empty((0, 0), np.float32)  # V_j dW/dr / r of each listed pair
 
     @classmethod
     def tolerance(cls, settings) -> float:
@@ -75,8 +76,9 @@ class IncompressibleSolver(Solver):
         raise NotImplementedError
 
     def prepare(self) -> None:
-        """Densities (into ``sim.rho`` too), factors alpha and the wall's gradient sums of this
-        step's positions; the carried arrays start at zero for a new particle count."""
+        """Densities (into ``sim.rho`` too), factors alpha, the pairs' gradient factors and the
+        wall's gradient sums of this step's positions; the carried arrays start at zero for a
+        new particle count."""
         sim = self.sim
         n = sim.particle_count
         if self.rho_ratio.shape[0] != n:
@@ -86,6 +88,7 @@ class IncompressibleSolver(Solver):
         for name in self.carried:
             if getattr(self, name).shape[0] != n:
                 setattr(self, name, zeros(n, np.float32, like=sim.x))
+        self.pair_grad = self.buffer("pair_grad", sim.nbr.shape)
         wall_sum = self.buffer("wall_sum", (n,))
         wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
         sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
@@ -99,6 +102,7 @@ class IncompressibleSolver(Solver):
             sim.material,
             self.rho_ratio,
             self.alpha,
+            self.pair_grad,
             self.wall_grad,
         )
         scaled(sim.rho, self.rho_ratio, sim.material.rest_density)
@@ -112,5 +116,6 @@ class IncompressibleSolver(Solver):
             sim.nbr,
             sim.count,
             sim.material,
+            self.pair_grad,
             self.wall_grad,
         )

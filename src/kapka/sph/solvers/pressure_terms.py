@@ -22,10 +22,17 @@ twice what the wall pushes up, so it sinks towards the wall until the wall's gra
 grown enough, and its pressure reads what that compression needs (50-71% above
 rho0 g (H - y) in the columns of ``kapka validate``).
 
-Recomputing beats storing the pair gradients: the positions of a neighbourhood sit in cache
-after the sort, while stored gradients (n x capacity x 3 floats, 77 MB at 100k particles) come
-from memory every iteration. Measured on SPlisHSPlasH's 100k dam break (2 cores), the
-divergence sum took 4.8 ms recomputing against 6.1 ms reading stored gradients.
+The pair sums of the iterations read each pair's gradient factor g_ij = V_j dW/dr / r_ij
+(grad W_ij = g_ij x_ij, Koschier et al. 2019, Eq. 4) from ``pair_grad``, which
+:func:`density_and_factor` fills as it computes them, and x_ij from the positions, which sit
+in cache after the sort. On the built-in dam_break at 98k particles in its flow (2 cores, medians of 30)
+the divergence sum took 5.6 ms so against 9.4 ms recomputing the kernel, the kappa push 3.9
+against 7.1 ms; the DFSPH pressure solve of SPlisHSPlasH's 100k dam break took 7.8 s instead
+of 16.5 s. The factors are float64, 8 bytes a listed pair, as the kernel computes them: stored
+in float32 (4.7 and 3.6 ms) they moved the resting columns of tests/test_dfsph.py and
+tests/test_iisph.py by round-off past their limits (issue 11: those columns are that
+sensitive). Storing the whole gradient (three floats a pair) had been slower than recomputing
+it (6.1 against 4.8 ms on SPlisHSPlasH's 100k dam break).
 """
 
 import math
@@ -41,13 +48,15 @@ MIRROR = 2.0  # the wall's share of the pressure terms: i and its mirror image (
 
 @njit(cache=True, fastmath=True, inline="always")
 def density_and_factor_of(
-    i, x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
+    i, x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, pair_grad,
+    wall_grad
 ):  # fmt: skip
-    """In one pass over the neighbours: rho_i / rho0 by summation, the wall's gradient w_i = 2
-    sum_b V_b grad W_ib of the pressure terms (wall_grad[i], from ``wall_grad_sum``; the
-    boundary's sums are read where ``wall_count`` > 0, zero elsewhere) and the DFSPH factor
-    alpha_i = 1 / (|sum_j V_j grad W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier
-    2017, Eq. 12, the wall in the first sum only): i's density response to its own kappa."""
+    """In one pass over the neighbours: rho_i / rho0 by summation, the pairs' gradient factors
+    pair_grad[i, k] = V_j dW/dr / r_ij, the wall's gradient w_i = 2 sum_b V_b grad W_ib of the
+    pressure terms (wall_grad[i], from ``wall_grad_sum``; the boundary's sums are read where
+    ``wall_count`` > 0, zero elsewhere) and the DFSPH factor alpha_i = 1 / (|sum_j V_j grad
+    W_ij + w_i|^2 + sum_j |V_j grad W_ij|^2) (Bender & Koschier 2017, Eq. 12, the wall in the
+    first sum only): i's density response to its own kappa."""
     volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     ratio = 0.0
@@ -61,6 +70,7 @@ def density_and_factor_of(
         r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         ratio += volume * kernel_w(r, inv_h, sigma)
         g = volume * kernel_grad_factor(r, inv_h, sigma)
+        pair_grad[i, k] = g
         g0 += g * d0
         g1 += g * d1
         g2 += g * d2
@@ -87,49 +97,48 @@ def density_and_factor_of(
 @two_targets(density_and_factor_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_factor(
-    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, wall_grad
+    x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha, pair_grad,
+    wall_grad
 ):  # fmt: skip
     """:func:`density_and_factor_of` every particle."""
     for i in prange(x.shape[0]):
         density_and_factor_of(
             i, x, nbr, count, wall_sum, wall_grad_sum, wall_count, mat, rho_ratio, alpha,
-            wall_grad
+            pair_grad, wall_grad
         )  # fmt: skip
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def divergence_at(i, v, x, nbr, count, mat, wall_grad):
-    """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . w_i (w_i: the stored
-    wall gradient of :func:`density_and_factor`)."""
-    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
+def divergence_at(i, v, x, nbr, count, mat, pair_grad, wall_grad):
+    """D(rho_i/rho0)/Dt = sum_j V_j (v_i - v_j) . grad W_ij + v_i . w_i (the pairs' gradient
+    factors and w_i, the wall's gradient, stored by :func:`density_and_factor`)."""
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
     total = vi0 * wall_grad[i, 0] + vi1 * wall_grad[i, 1] + vi2 * wall_grad[i, 2]
     for k in range(count[i]):
         j = nbr[i, k]
         d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
-        g = volume * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
+        g = pair_grad[i, k]
         total += g * (d0 * (vi0 - v[j, 0]) + d1 * (vi1 - v[j, 1]) + d2 * (vi2 - v[j, 2]))
     return total
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def divergence_into(i, v, x, nbr, count, mat, wall_grad, out):
-    out[i] = divergence_at(i, v, x, nbr, count, mat, wall_grad)
+def divergence_into(i, v, x, nbr, count, mat, pair_grad, wall_grad, out):
+    out[i] = divergence_at(i, v, x, nbr, count, mat, pair_grad, wall_grad)
 
 
 @two_targets(divergence_into)
 @njit(cache=True, parallel=True, fastmath=True)
-def velocity_divergence(v, x, nbr, count, mat, wall_grad, out):
+def velocity_divergence(v, x, nbr, count, mat, pair_grad, wall_grad, out):
     """out_i = D(rho_i/rho0)/Dt of every particle (:func:`divergence_at`)."""
     for i in prange(v.shape[0]):
-        divergence_into(i, v, x, nbr, count, mat, wall_grad, out)
+        divergence_into(i, v, x, nbr, count, mat, pair_grad, wall_grad, out)
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt):
+def apply_kappa_of(i, v, x, nbr, count, mat, pair_grad, wall_grad, kappa, dt):
     """v_i -= dt (sum_j (kappa_i + kappa_j) V_j grad W_ij + kappa_i w_i) of particle i."""
-    volume, inv_h, sigma = mat.mass / mat.rest_density, 1.0 / mat.h, mat.sigma
     xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
     ki = kappa[i]
     a0 = ki * wall_grad[i, 0]
@@ -138,8 +147,7 @@ def apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt):
     for k in range(count[i]):
         j = nbr[i, k]
         d0, d1, d2 = nearest_image(xi0 - x[j, 0], xi1 - x[j, 1], xi2 - x[j, 2], mat)
-        g = volume * kernel_grad_factor(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), inv_h, sigma)
-        s = (ki + kappa[j]) * g
+        s = (ki + kappa[j]) * pair_grad[i, k]
         a0 += s * d0
         a1 += s * d1
         a2 += s * d2
@@ -150,7 +158,7 @@ def apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt):
 
 @two_targets(apply_kappa_of)
 @njit(cache=True, parallel=True, fastmath=True)
-def apply_kappa(v, x, nbr, count, mat, wall_grad, kappa, dt):
+def apply_kappa(v, x, nbr, count, mat, pair_grad, wall_grad, kappa, dt):
     """:func:`apply_kappa_of` every particle (it reads x and kappa only: no race on v)."""
     for i in prange(v.shape[0]):
-        apply_kappa_of(i, v, x, nbr, count, mat, wall_grad, kappa, dt)
+        apply_kappa_of(i, v, x, nbr, count, mat, pair_grad, wall_grad, kappa, dt)

@@ -125,6 +125,22 @@ def test_the_grid_covers_just_the_occupied_cells_and_queries_beyond_them_still_m
     assert [set(nbr[i, : count[i]]) for i in range(120)] == brute_force(queries, sorted_cluster, h)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 18), st.integers(1, 19), st.floats(0.0, 1.0))
+def test_points_on_the_faces_of_the_cells_around_them_stay_in_the_sort(low, size, nudge):
+    """The sort's block starts and ends at cells of the points' extremes: a point on such a
+    cell's face, rounded either way, is still inside it."""
+    cell = 0.05
+    domain = GridGeometry.covering([0.0] * 3, [1.0] * 3, cell, 3)
+    search = NeighbourSearch(domain, 2 * cell)
+    top = min(low + size, 19)
+    faces = (np.array([low, top], float) + np.array([0.0, nudge * 1e-7])) * cell
+    x = np.array(np.meshgrid(faces, faces, faces)).reshape(3, -1).T.astype(np.float32)
+    inside, order, start = search.sort(x)
+    assert inside.all() and start[-1] == len(x)
+    assert search.geometry.cell_count <= (top - low + 4) ** 3  # their cells, one more a side
+
+
 def test_counting_sort_groups_cells_in_order():
     geometry = GridGeometry.covering([0, 0], [1, 1], 0.1, 2)
     search = NeighbourSearch(geometry, 0.2)

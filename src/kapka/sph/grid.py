@@ -95,37 +95,23 @@ def cell_indices(x, origin, inv_cell, dims, out):
         cell_of(i, x, origin, inv_cell, dims, out)
 
 
-@njit(cache=True, inline="always")
-def _cell_coords(c, dims):
-    """Integer cell coordinates (gx, gy, gz) of the flattened cell index c."""
-    return c // (dims[1] * dims[2]), (c // dims[2]) % dims[1], c % dims[2]
-
-
-@njit(cache=True, parallel=True)
-def cell_bounds(cells, dims):
-    """Lowest and highest cell coordinates (3,) of the flattened cell indices ``cells``
-    (none OUTSIDE, at least one)."""
-    lo0 = lo1 = lo2 = np.iinfo(np.int64).max
-    hi0 = hi1 = hi2 = -1
-    for i in prange(cells.shape[0]):
-        gx, gy, gz = _cell_coords(cells[i], dims)
-        lo0 = min(lo0, gx)
-        lo1 = min(lo1, gy)
-        lo2 = min(lo2, gz)
-        hi0 = max(hi0, gx)
-        hi1 = max(hi1, gy)
-        hi2 = max(hi2, gz)
-    return np.array([lo0, lo1, lo2]), np.array([hi0, hi1, hi2])
-
-
-@njit(cache=True, parallel=True)
-def reindex_cells(cells, dims, lower, block_dims):
-    """Flattened indices of ``cells`` (of a grid of ``dims``) in its block of cells from
-    ``lower`` with ``block_dims``."""
-    for i in prange(cells.shape[0]):
-        gx, gy, gz = _cell_coords(cells[i], dims)
-        gx, gy, gz = gx - lower[0], gy - lower[1], gz - lower[2]
-        cells[i] = (gx * block_dims[1] + gy) * block_dims[2] + gz
+@njit(cache=True)
+def point_bounds(x):
+    """The lowest and the highest coordinates (3,) of the points x (n, 3), NaN along an
+    axis where some coordinate is NaN. One thread: NumPy's x.min(axis=0) took 3.6 ms at 100k
+    points, and a parallel loop compiles a second longer than this one."""
+    lower = np.full(3, np.inf)
+    upper = np.full(3, -np.inf)
+    for i in range(x.shape[0]):
+        for a in range(3):
+            value = x[i, a]
+            if value < lower[a]:
+                lower[a] = value
+            if value > upper[a]:
+                upper[a] = value
+            if value != value:  # a NaN stays: no value compares below or above it
+                lower[a] = upper[a] = value
+    return lower, upper
 
 
 @njit(cache=True)
@@ -358,16 +344,14 @@ class NeighbourSearch:
         """Cell of each point; returns (inside mask, order of the inside points, cell_start).
 
         ``cell_start`` is a buffer of this search, valid until its next sort."""
-        d = self.domain
+        if x.shape[0] > 0 and not self.period.any():  # a periodic grid stays whole
+            self.geometry = self._block_around(x)
+        g = self.geometry
         cells = np.empty(x.shape[0], np.int64)
-        cell_indices(x, d.origin, self._inv_cell, d.dims, cells)
+        cell_indices(x, g.origin, self._inv_cell, g.dims, cells)
         inside = cells != OUTSIDE
         if not inside.all():
             cells = cells[inside]
-        if cells.shape[0] > 0 and not self.period.any():  # a periodic grid stays whole
-            lower, upper = cell_bounds(cells, d.dims)
-            self.geometry = d.block(lower, upper)
-            reindex_cells(cells, d.dims, lower, self.geometry.dims)
         needed = self.geometry.cell_count + 1
         if self._start.shape[0] < needed:
             self._start = np.empty(int(needed * 1.25), np.int64)
@@ -375,6 +359,23 @@ class NeighbourSearch:
         order = np.empty(cells.shape[0], np.int64)
         counting_sort(cells, start, order)
         return inside, order, start
+
+    def _block_around(self, x: np.ndarray) -> GridGeometry:
+        """The block of the domain's cells from the lowest to the highest point of x, one
+        cell wider on every side (so that no rounding of the block's origin puts an extreme
+        point outside it) and clipped to the domain (so that a point outside the domain is
+        outside the block too); the whole domain along an axis where a coordinate is not
+        finite. From the positions rather than from the cells: two parallel loops over the
+        cells (their bounds, then the indices in the block) cost 2.4 s of a first run's
+        compilation and 1.4 ms a sort at 100k particles."""
+        d = self.domain
+        low, high = point_bounds(x)
+        lowest = (low - d.origin) * self._inv_cell - 1.0
+        highest = (high - d.origin) * self._inv_cell + 1.0
+        top = d.dims - 1
+        lower = np.where(np.isfinite(lowest), np.clip(np.floor(lowest), 0, top), 0)
+        upper = np.where(np.isfinite(highest), np.clip(np.floor(highest), 0, top), top)
+        return d.block(lower.astype(np.int64), np.maximum(upper, lower).astype(np.int64))
 
     def neighbours(
         self, xq: np.ndarray, xs: np.ndarray, cell_start: np.ndarray, queries=None

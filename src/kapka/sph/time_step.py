@@ -31,25 +31,25 @@ def symplectic_euler(x, v, a, dt):
         symplectic_euler_of(i, x, v, a, dt)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def max_norms(v, a):
     """Largest |v| and |a| over all particles; NaN if any component is not finite.
 
-    Compiled without fastmath, which would let the compiler assume that no NaN occurs.
+    Compiled without fastmath, which would let the compiler assume that no NaN occurs, and
+    for one thread, as are other loops that run through the particles once with little
+    arithmetic and return a reduction: as a parallel loop with a reduction each cost 0.4-1 s
+    more of a first run's compilation (23 s in all before), and two threads saved 0.07-0.2 ms
+    a step at 100k particles.
     """
-    n = v.shape[0]
-    v2 = np.empty(n, np.float64)
-    a2 = np.empty(n, np.float64)
-    for i in prange(n):
-        v2[i] = v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2
-        a2[i] = a[i, 0] ** 2 + a[i, 1] ** 2 + a[i, 2] ** 2
     v_max = 0.0
     a_max = 0.0
-    for i in range(n):
-        if not (np.isfinite(v2[i]) and np.isfinite(a2[i])):
+    for i in range(v.shape[0]):
+        v2 = v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2
+        a2 = a[i, 0] ** 2 + a[i, 1] ** 2 + a[i, 2] ** 2
+        if not (np.isfinite(v2) and np.isfinite(a2)):
             return np.nan, np.nan
-        v_max = max(v_max, v2[i])
-        a_max = max(a_max, a2[i])
+        v_max = max(v_max, v2)
+        a_max = max(a_max, a2)
     return math.sqrt(v_max), math.sqrt(a_max)
 
 

@@ -45,11 +45,13 @@ def prune(x, outer, outer_count, h, mat, nbr, count):
         prune_of(i, x, outer, outer_count, h, mat, nbr, count)
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, fastmath=True)
 def largest_shift(x, x0):
-    """The largest squared distance |x_i - x0_i|^2 (float64)."""
+    """The largest squared distance |x_i - x0_i|^2 (float64). One thread: memory bound, it
+    took 0.19 ms at 100k particles on one thread as on two, and compiles in 0.16 s instead of
+    0.78 s."""
     most = 0.0
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         d0 = np.float64(x[i, 0]) - np.float64(x0[i, 0])
         d1 = np.float64(x[i, 1]) - np.float64(x0[i, 1])
         d2 = np.float64(x[i, 2]) - np.float64(x0[i, 2])

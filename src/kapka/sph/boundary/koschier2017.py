@@ -492,11 +492,12 @@ def project_particle(i, x, v, lower, upper, obstacles, dimension, margin):
 
 
 @two_targets(project_particle, total="int64")
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def project_out(x, v, lower, upper, obstacles, dimension, margin):
-    """:func:`project_particle` for every particle; returns how many it moved."""
+    """:func:`project_particle` for every particle; returns how many it moved. One thread on
+    the CPU (kapka.sph.time_step.max_norms: why)."""
     moved = 0
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         moved += project_particle(i, x, v, lower, upper, obstacles, dimension, margin)
     return moved
 

@@ -4,7 +4,7 @@ at rest on its lattice start at its rest density.
 """
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..kernels import kernel_constant, kernel_grad_factor, kernel_w
 from ..targets import two_targets
@@ -136,12 +136,12 @@ def in_solids(i, x, lower, upper, obstacles, dimension):
 
 
 @two_targets(in_solids, total="int64")
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def count_in_solids(x, lower, upper, obstacles, dimension):
     """How many points (n, 3) lie in a solid (:func:`in_solids`): fluid particles that
-    crossed a wall."""
+    crossed a wall. One thread on the CPU (kapka.sph.time_step.max_norms: why)."""
     total = 0
-    for i in prange(x.shape[0]):
+    for i in range(x.shape[0]):
         total += in_solids(i, x, lower, upper, obstacles, dimension)
     return total
 

@@ -22,14 +22,14 @@ twice what the wall pushes up, so it sinks towards the wall until the wall's gra
 grown enough, and its pressure reads what that compression needs (50-71% above
 rho0 g (H - y) in the columns of ``kapka validate``).
 
-The pair sums of the iterations read each pair's gradient factor g_ij = V_j dW/dr / r_ij
-(grad W_ij = g_ij x_ij, Koschier et al. 2019, Eq. 4) from ``pair_grad``, which
-:func:`density_and_factor` fills as it computes them, and x_ij from the positions, which sit
-in cache after the sort. On the built-in dam_break at 98k particles in its flow (2 cores,
-medians of 30) the divergence sum took 5.6 ms so against 9.4 ms recomputing the kernel, the
-kappa push 3.9 against 7.1 ms; the DFSPH pressure solve of SPlisHSPlasH's 100k dam break took 7.8 s instead
-of 16.5 s. The factors are float64, 8 bytes a listed pair, as the kernel computes them: stored
-in float32 (4.7 and 3.6 ms) they moved the resting columns of tests/test_dfsph.py and
+The pair sums of the iterations read each pair's gradient factor g_ij = V_j dW/dr / r_ij (grad
+W_ij = g_ij x_ij, Koschier et al. 2019, Eq. 4) from ``pair_grad``, which
+:func:`density_and_factor` fills as it computes them, and x_ij from the positions, which sit in
+cache after the sort. On the built-in dam_break at 98k particles in its flow (2 cores, medians
+of 30) the divergence sum took 5.6 ms so against 9.4 ms recomputing the kernel, the kappa push
+3.9 against 7.1 ms; the DFSPH pressure solve of SPlisHSPlasH's 100k dam break took 7.8 s
+instead of 16.5 s. The factors are float64, 8 bytes a listed pair, as the kernel computes them:
+stored in float32 (4.7 and 3.6 ms) they moved the resting columns of tests/test_dfsph.py and
 tests/test_iisph.py by round-off past their limits (issue 11: those columns are that
 sensitive). Storing the whole gradient (three floats a pair) had been slower than recomputing
 it (6.1 against 4.8 ms on SPlisHSPlasH's 100k dam break).

@@ -13,7 +13,7 @@ from ..array_ops import scaled
 from ..density import summation_density
 from ..hydrostatic import hydrostatic_pressure
 from ..material import Material
-from ..targets import empty, zeros
+from ..targets import empty, on_device, zeros
 from .base import Solver
 from .pressure_terms import density_and_factor
 
@@ -26,7 +26,7 @@ class IncompressibleSolver(Solver):
         self.rho_ratio = np.zeros(0, np.float32)  # rho_i / rho0
         self.alpha = np.zeros(0, np.float32)
         self.wall_grad = np.empty((0, 3), np.float32)  # 2 sum_b V_b grad W_ib per particle
-        self.pair_grad = np.empty((0, 0), np.float32)  # V_j dW/dr / r of each listed pair
+        self.pair_grad = np.empty((0, 0))  # V_j dW/dr / r of each listed pair
 
     @classmethod
     def tolerance(cls, settings) -> float:
@@ -88,7 +88,7 @@ class IncompressibleSolver(Solver):
         for name in self.carried:
             if getattr(self, name).shape[0] != n:
                 setattr(self, name, zeros(n, np.float32, like=sim.x))
-        self.pair_grad = self.buffer("pair_grad", sim.nbr.shape)
+        self._fit_pair_grad(n)
         wall_sum = self.buffer("wall_sum", (n,))
         wall_grad_sum = self.buffer("wall_grad_sum", (n, 3))
         sim.boundary.volume_and_gradient_sums(sim.x, wall_sum, wall_grad_sum)
@@ -106,6 +106,16 @@ class IncompressibleSolver(Solver):
             self.wall_grad,
         )
         scaled(sim.rho, self.rho_ratio, sim.material.rest_density)
+
+    def _fit_pair_grad(self, n: int) -> None:
+        """Make ``pair_grad`` (n, m) as wide as the longest neighbour list so far (on a GPU:
+        as the lists, whose counts stay on the device). The lists have room for 64, their
+        longest in SPlisHSPlasH's dam break holds 41: DFSPH at 1M particles peaked at 1086 MB
+        with the factors as wide as the lists."""
+        sim = self.sim
+        most = sim.nbr.shape[1] if on_device(sim.count) else int(sim.count.max(initial=0))
+        if self.pair_grad.shape[0] != n or self.pair_grad.shape[1] < most:
+            self.pair_grad = empty((n, max(most, self.pair_grad.shape[1])), np.float64, like=sim.x)
 
     @property
     def pair_terms(self) -> tuple:

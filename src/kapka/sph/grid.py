@@ -375,7 +375,7 @@ class NeighbourSearch:
         top = d.dims - 1
         lower = np.where(np.isfinite(lowest), np.clip(np.floor(lowest), 0, top), 0)
         upper = np.where(np.isfinite(highest), np.clip(np.floor(highest), 0, top), top)
-        return d.block(lower.astype(np.int64), np.maximum(upper, lower).astype(np.int64))
+        return d.block(lower.astype(np.int64), upper.astype(np.int64))
 
     def neighbours(
         self, xq: np.ndarray, xs: np.ndarray, cell_start: np.ndarray, queries=None

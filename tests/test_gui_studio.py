@@ -348,7 +348,9 @@ def test_edit_a_scene_save_it_run_it_play_it_and_export_it(serve, page, tmp_path
     view_is_not_blank(page, "studio_play")
     page.get_by_text("Export", exact=True).click()
     page.get_by_role("button", name="Start export").click()
-    page.get_by_text("Done:").wait_for(timeout=60_000)
+    # the whole test takes about 30 s alone; this export once took over 60 s beside the
+    # rest of the suite on two cores
+    page.get_by_text("Done:").wait_for(timeout=180_000)
     quiet(page)
     picture(page, "export")  # the manual's picture
     page.get_by_role("button", name="Download").click()
@@ -406,7 +408,7 @@ def test_the_player_draws_the_surface_and_exports_a_folder_as_a_zip(serve, page,
     page.get_by_role("option", name=ply, exact=True).click()
     field(page, "Frames").fill("0:4")
     page.get_by_role("button", name="Start export").click()
-    page.get_by_text("Done:").wait_for(timeout=60_000)
+    page.get_by_text("Done:").wait_for(timeout=180_000)
     page.get_by_role("button", name="Download").click()
     with page.expect_download() as download:
         page.locator("a[download='simulation_ply.zip']").click()

@@ -29,8 +29,13 @@ WCSPH's walls, p_b - p_i = rho_i g . (x_b - x_i), is a fixed push among the non-
 forces (kapka.sph.solvers.base), so a resting column is an equilibrium of the discrete
 equations. Measured on the resting columns of ``kapka validate`` (r = 5 mm): the floor layer
 69.9% (2D) and 67.7% (3D) above rho0 g (H - y) with the particle's own pressure, 0.6% and
-0.7% mirrored (3D at ``iisph.max_error`` = 0.03%; 9.5% at the 0.1% default, where the column
-moves at up to 9 cm/s); the profile within 2.0% and 1.4%.
+0.7% mirrored (3D at ``iisph.max_error`` = 0.03%); the profile within 2.0% and 1.4%.
+
+The tolerance is SPlisHSPlasH's default, 0.01%, not the paper's 0.1%: a solve that stops at
+0.1% ends before the pressure has spread through a deep fluid, and the warm start halves what
+it had. The 3D column of ``kapka validate`` (40 layers) then bounces at up to 12 cm/s and its
+floor reads 36% below rho0 g H on average over a second; at 0.01% it rests (3 cm/s) within
+1.4% (floor probe -1.2%), in five times the wall time.
 """
 
 from __future__ import annotations
@@ -59,9 +64,10 @@ class IISPHSettings:
     """Tolerance and iteration bounds of the implicit pressure solver (Ihmsen et al. 2014)."""
 
     max_error: float = setting(
-        1e-3,
+        1e-4,
         "",
-        "average predicted density error to reach (1e-3 = 0.1%, the paper's choice)",
+        "average predicted density error to reach (1e-4 = 0.01%, SPlisHSPlasH's default; at "
+        "the paper's 0.1% a deep fluid's pressure is not converged)",
         low=0.0,
         low_open=True,
     )

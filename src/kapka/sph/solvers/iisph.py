@@ -35,7 +35,10 @@ The tolerance is SPlisHSPlasH's default, 0.01%, not the paper's 0.1%: a solve th
 0.1% ends before the pressure has spread through a deep fluid, and the warm start halves what
 it had. The 3D column of ``kapka validate`` (40 layers) then bounces at up to 12 cm/s and its
 floor reads 36% below rho0 g H on average over a second; at 0.01% it rests (3 cm/s) within
-1.4% (floor probe -1.2%), in five times the wall time.
+1.4% (floor probe -0.8%), in five times the wall time. At 0.01% the first steps of a deep
+column's collapse take hundreds of iterations (the inviscid 2D dam break at a/100, 200 layers:
+184-636 a step in its first 0.1 s), hence a cap of 1000 as DFSPH's: at SPlisHSPlasH's 100 those
+solves stopped short and the fluid gained 12% of its energy by t = 0.014 s.
 """
 
 from __future__ import annotations
@@ -71,7 +74,9 @@ class IISPHSettings:
         low=0.0,
         low_open=True,
     )
-    max_iterations: int = setting(100, "", "pressure solver iterations at most per step", low=2)
+    max_iterations: int = setting(
+        1000, "", "pressure solver iterations at most per step (section 4: why so many)", low=2
+    )
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -22,9 +22,9 @@ def _dam_break(solver, **more):
     return kapka.load_scene("dam_break_2d", {**SHORT, "simulation.solver": solver, **more})
 
 
-def _stopped_run(path, solver, after):
+def _stopped_run(path, solver, after, **more):
     """The short dam break recorded into ``path``, stopped by its caller past ``after`` s."""
-    sim = kapka.Simulation(_dam_break(solver))
+    sim = kapka.Simulation(_dam_break(solver, **more))
     return kapka.simulate(sim.scene, path, simulation=sim, should_stop=lambda: sim.time > after)
 
 
@@ -41,11 +41,20 @@ def _assert_same_frames(got, want):
             np.testing.assert_array_equal(a.particles[name], b.particles[name], err_msg=name)
 
 
-@pytest.mark.parametrize("solver", ["wcsph", "dfsph", "iisph"])
-def test_a_stopped_run_resumed_repeats_the_uninterrupted_run(tmp_path, solver):
-    scene = _dam_break(solver)
+@pytest.mark.parametrize(
+    "solver, more",
+    [
+        ("wcsph", {}),
+        ("wcsph", {"wcsph.density_diffusion": 0.1}),  # carries the continuity's densities
+        ("dfsph", {}),
+        ("iisph", {}),
+    ],
+    ids=["wcsph", "wcsph-density-diffusion", "dfsph", "iisph"],
+)
+def test_a_stopped_run_resumed_repeats_the_uninterrupted_run(tmp_path, solver, more):
+    scene = _dam_break(solver, **more)
     kapka.simulate(scene, tmp_path / "whole.nk")
-    stats = _stopped_run(tmp_path / "parts.nk", solver, 0.023)
+    stats = _stopped_run(tmp_path / "parts.nk", solver, 0.023, **more)
     assert stats.status == "stopped" and 0 < stats.frames < 20
     sim = resumed(tmp_path / "parts.nk")
     assert sim.time == pytest.approx(0.022) and sim.next_frame == stats.frames

@@ -47,6 +47,11 @@ def gpu_problem(scene: Scene) -> str | None:
             or scene.solver_settings("dfsph").linear_solver == "jacobi",
             "dfsph.linear_solver = mprgp",
         ),
+        (
+            scene.simulation.solver != "wcsph"
+            or scene.solver_settings("wcsph").density_diffusion == 0.0,
+            "wcsph.density_diffusion",
+        ),
     )
     for fine, what in checks:
         if not fine:

@@ -97,7 +97,8 @@ class RecordingWriter:
         self.frame_fields = FRAME_FIELDS + solver.frame_fields
         self.particle_fields = PARTICLE_FIELDS + solver.particle_fields
         self.state_frame_fields = STATE_FRAME_FIELDS + solver.state_values
-        self.state_particle_fields = STATE_PARTICLE_FIELDS + solver.state_fields()
+        settings = scene.solver_settings(scene.simulation.solver)
+        self.state_particle_fields = STATE_PARTICLE_FIELDS + solver.state_fields(settings)
         if scene.inlets:
             self.state_particle_fields += (RELEASE_FIELD,)
         for group, fields, rows in (

@@ -96,97 +96,154 @@ def _verdict(ok: bool, failure: str) -> str:
 # ----------------------------------------------------------------------------- hydrostatic
 
 
-def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """Resting column, 2D and 3D, every solver: time-averaged p(y) against rho0 g (H - y).
+@dataclass
+class ColumnRun:
+    """One resting column of the hydrostatic case: its time-averaged profile and errors."""
 
-    Every solver passes when every bin below the top two particle layers, the floor's
-    included, is within ``PRESSURE_TOLERANCE`` (2%) of rho0 g H (H: the settled surface,
-    lowered by rho0 g H^2 / 2k by WCSPH's linear EOS), and so is a pressure probe on the
-    floor's centre against rho0 g H (issue 11); a solver with a tolerance (DFSPH, IISPH) also
-    keeps its average density error below that tolerance plus 0.05%.
+    particles: int
+    centres: np.ndarray  # mean heights of the binned layers kept (m), bottom first
+    profile: np.ndarray  # their mean pressure (Pa)
+    exact: np.ndarray  # rho0 g (H - y) at the centres (Pa)
+    head: float  # rho0 g H (Pa)
+    worst: float  # largest |profile - exact| / (rho0 g H)
+    bottom: float  # the floor layer's
+    probe: float  # the floor probe's mean / (rho0 g H) - 1
+    density_error: float
+    tolerance: float | None  # the solver's density tolerance (None: WCSPH)
+    failure: str
+    seconds: float
+
+
+def resting_column(dim: int, solver: str, radius: float, settings: dict | None = None) -> ColumnRun:
+    """The scene ``hydrostatic`` (0.2 m wide, 0.4 m deep; in 3D 0.2 x 0.4 x 0.2 m) at particle
+    radius ``radius`` under ``solver``: pressures averaged over the last simulated second in
+    bins one particle spacing tall, against rho0 g (H - y) below the top two layers (H: the
+    settled surface, lowered by rho0 g H^2 / 2k by WCSPH's linear EOS), and a pressure probe on
+    the floor's centre against rho0 g H; ``settings``: more of the scene's settings."""
+    floor_centre = [0.1, 0.0, 0.1][:dim]
+    overrides = {
+        "fluid.particle_radius": radius,
+        "simulation.solver": solver,
+        "probes": [{"kind": "pressure", "at": floor_centre, "name": "floor"}],
+        **(settings or {}),
+    }
+    if dim == 3:
+        overrides.update(
+            {
+                "dimension": 3,
+                "container.min": [0, 0, 0],
+                "container.max": [0.2, 0.5, 0.2],
+                "blocks": [{"min": [0, 0, 0], "max": [0.2, 0.4, 0.2]}],
+            }
+        )
+    scene = load_scene("hydrostatic", overrides)
+    rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
+    tolerance = _tolerance(scene)
+    fill, s = 0.4, scene.spacing
+    surface = fill * (1 - rho0 * g * fill / (2 * k)) if tolerance is None else fill
+    bins = np.arange(0.0, fill + s, s)
+    sums, heights = np.zeros(len(bins)), np.zeros(len(bins))
+    counts, errors, floor = np.zeros(len(bins)), [], []
+    since = scene.simulation.duration - 1.0
+
+    def on_frame(frame, sim):
+        if frame.time >= since - 1e-9:
+            which = np.clip(np.digitize(frame.position[:, 1], bins) - 1, 0, len(bins) - 1)
+            np.add.at(sums, which, frame.pressure)
+            np.add.at(heights, which, frame.position[:, 1])
+            np.add.at(counts, which, 1)
+            errors.append(frame.density_error)
+            floor.append(frame.probes[0])
+
+    t0 = time.perf_counter()
+    stats, _, failure = _run(scene, on_frame)
+    keep = counts > 0
+    centres = np.zeros(len(bins))
+    centres[keep] = heights[keep] / counts[keep]  # mean height of the binned particles
+    keep &= centres < surface - 2 * s
+    profile = sums[keep] / counts[keep]
+    exact = rho0 * g * (surface - centres[keep])
+    head = rho0 * g * surface
+    deviation = np.abs(profile - exact) / head  # bottom bin first
+    return ColumnRun(
+        particles=stats.particles,
+        centres=centres[keep],
+        profile=profile,
+        exact=exact,
+        head=head,
+        worst=float(deviation.max()) if keep.any() else math.nan,
+        bottom=float(deviation[0]) if keep.any() else math.nan,
+        probe=float(np.mean(floor) / head - 1.0) if floor else math.nan,
+        density_error=float(np.mean(errors)) if errors else math.nan,
+        tolerance=tolerance,
+        failure=failure,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+HYDROSTATIC_RADII = (0.01, 0.005)  # m: the hydrostatic case's two resolutions (quick: the first)
+# every solver at its defaults, and WCSPH with the density diffusion of DualSPHysics' default
+HYDROSTATIC_RUNS = (
+    *((solver, solver, {}) for solver in SOLVERS),
+    ("wcsph + diffusion", "wcsph", {"wcsph.density_diffusion": 0.1}),
+)
+
+
+def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
+    """Resting column, 2D and 3D, every solver and WCSPH with density diffusion
+    (``HYDROSTATIC_RUNS``), at two resolutions (:func:`resting_column`).
+
+    Every run passes when, at each resolution, every bin below the top two particle layers,
+    the floor's included, is within ``PRESSURE_TOLERANCE`` (2%) of rho0 g H, and so is the
+    floor probe (issue 11); when its profile error is smaller at the finer resolution than at
+    the coarser (convergence); and, with a tolerance (DFSPH, IISPH), when its average density
+    error stays below that tolerance plus 0.05%.
     """
     plt = _plt()
-    cases = [(dim, solver) for dim in (2, 3) for solver in SOLVERS]
-    fig, axes = plt.subplots(1, len(cases), figsize=(4 * len(cases), 4.5), sharey=True)
+    radii = HYDROSTATIC_RADII[:1] if quick else HYDROSTATIC_RADII
+    panels = [(dim, *run) for dim in (2, 3) for run in HYDROSTATIC_RUNS]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 4.5), sharey=True)
     rows, passed = [], True
-    radius = 0.01 if quick else 0.005
-    for ax, (dim, solver) in zip(axes, cases, strict=True):
-        floor_centre = [0.1, 0.0, 0.1][:dim]
-        overrides = {
-            "fluid.particle_radius": radius,
-            "simulation.solver": solver,
-            "probes": [{"kind": "pressure", "at": floor_centre, "name": "floor"}],
-        }
-        if dim == 3:
-            overrides.update(
-                {
-                    "dimension": 3,
-                    "container.min": [0, 0, 0],
-                    "container.max": [0.2, 0.5, 0.2],
-                    "blocks": [{"min": [0, 0, 0], "max": [0.2, 0.4, 0.2]}],
-                }
+    for ax, (dim, label, solver, settings) in zip(axes, panels, strict=True):
+        coarser = None
+        for radius, marker in zip(radii, "os", strict=False):
+            run = resting_column(dim, solver, radius, settings)
+            ok = run.worst < PRESSURE_TOLERANCE and abs(run.probe) < PRESSURE_TOLERANCE
+            ok &= not run.failure
+            if run.tolerance is not None:
+                ok &= run.density_error < run.tolerance + 0.0005
+            change = "-"
+            if coarser is not None:
+                ok &= run.worst < coarser
+                change = f"{100 * (run.worst - coarser):+.2f}%"
+            coarser = run.worst
+            passed &= ok
+            rows.append(
+                f"| {dim}D | {label} | {1000 * radius:g} mm ({run.particles:,}) | "
+                f"{100 * run.worst:.2f}% | {change} | {100 * run.bottom:.2f}% | "
+                f"{100 * run.probe:+.2f}% | {100 * run.density_error:.4f}% | "
+                f"{_verdict(ok, run.failure)} |"
             )
-        scene = load_scene("hydrostatic", overrides)
-        rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
-        tolerance = _tolerance(scene)
-        fill, s = 0.4, scene.spacing
-        surface = fill * (1 - rho0 * g * fill / (2 * k)) if tolerance is None else fill
-        bins = np.arange(0.0, fill + s, s)
-        sums, heights = np.zeros(len(bins)), np.zeros(len(bins))
-        counts, errors, floor = np.zeros(len(bins)), [], []
-        since = scene.simulation.duration - 1.0
-
-        def on_frame(
-            frame,
-            sim,
-            bins=bins,
-            sums=sums,
-            heights=heights,
-            counts=counts,
-            errors=errors,
-            floor=floor,
-            since=since,
-        ):
-            if frame.time >= since - 1e-9:
-                which = np.clip(np.digitize(frame.position[:, 1], bins) - 1, 0, len(bins) - 1)
-                np.add.at(sums, which, frame.pressure)
-                np.add.at(heights, which, frame.position[:, 1])
-                np.add.at(counts, which, 1)
-                errors.append(frame.density_error)
-                floor.append(frame.probes[0])
-
-        t0 = time.perf_counter()
-        stats, _, failure = _run(scene, on_frame)
-        keep = counts > 0
-        centres = np.zeros(len(bins))
-        centres[keep] = heights[keep] / counts[keep]  # mean height of the binned particles
-        keep &= centres < surface - 2 * s
-        profile = sums[keep] / counts[keep]
-        exact = rho0 * g * (surface - centres[keep])
-        head = rho0 * g * surface
-        deviation = np.abs(profile - exact) / head  # bottom bin first
-        worst = float(deviation.max()) if keep.any() else math.nan
-        bottom = float(deviation[0]) if keep.any() else math.nan
-        probe = float(np.mean(floor) / head - 1.0) if floor else math.nan
-        density_error = float(np.mean(errors)) if errors else math.nan
-        ok = worst < PRESSURE_TOLERANCE and abs(probe) < PRESSURE_TOLERANCE and not failure
-        if tolerance is not None:
-            ok &= density_error < tolerance + 0.0005
-        passed &= ok
-        verdict = _verdict(ok, failure)
-        rows.append(
-            f"| {dim}D | {solver} | {stats.particles:,} | {100 * worst:.2f}% | "
-            f"{100 * bottom:.2f}% | {100 * probe:+.2f}% | {100 * density_error:.4f}% | {verdict} |"
-        )
-        log(
-            f"  hydrostatic {dim}D {solver}: profile error {100 * worst:.2f}% of rho0 g H, "
-            f"floor layer {100 * bottom:.2f}%, floor probe {100 * probe:+.2f}%, density error "
-            f"{100 * density_error:.4f}% ({time.perf_counter() - t0:.0f} s)"
-        )
-        ax.plot(exact, centres[keep], "k-", label="rho0 g (H - y)")
-        ax.plot(profile, centres[keep], "o", ms=3, label="kapka")
-        ax.set_title(f"{dim}D {solver.upper()}, {stats.particles:,} particles")
-        ax.set_xlabel("pressure [Pa]")
+            log(
+                f"  hydrostatic {dim}D {label} r = {1000 * radius:g} mm: profile error "
+                f"{100 * run.worst:.2f}% of rho0 g H, floor layer {100 * run.bottom:.2f}%, floor "
+                f"probe {100 * run.probe:+.2f}%, density error {100 * run.density_error:.4f}% "
+                f"({run.seconds:.0f} s)"
+            )
+            deviation = 100 * (run.profile - run.exact) / run.head
+            ax.plot(
+                deviation,
+                run.centres,
+                marker + "-",
+                ms=3,
+                lw=0.5,
+                mfc="none",
+                label=f"r = {1000 * radius:g} mm",
+            )
+        for line in (-100 * PRESSURE_TOLERANCE, 0.0, 100 * PRESSURE_TOLERANCE):
+            ax.axvline(line, color="k", lw=0.8, ls="-" if line == 0.0 else "--")
+        ax.set_title(f"{dim}D {label.upper()}")
+        ax.set_xlabel("p - rho0 g (H - y) [% of rho0 g H]")
     axes[0].set_ylabel("y [m]")
     axes[0].legend()
     _save(fig, out / "hydrostatic.png")
@@ -194,13 +251,16 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "Hydrostatic column",
         passed,
         f"{'PASS' if passed else 'FAIL'}: every solver's profile below the top two layers, "
-        "the floor layer included, and its floor probe within 2% of rho0 g H; DFSPH's and "
+        "the floor layer included, and its floor probe within 2% of rho0 g H at "
+        f"{' and '.join(f'r = {1000 * r:g} mm' for r in radii)}"
+        f"{', the profile error shrinking with r' if len(radii) > 1 else ''}; DFSPH's and "
         "IISPH's average density error below their tolerance + 0.05%",
         "hydrostatic.png",
         [
-            "| case | solver | particles | max profile error (of rho0 g H) | floor layer | "
-            "floor probe against rho0 g H | average density error | verdict |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| case | solver | particle radius (particles) | max profile error (of rho0 g H) | "
+            "change from the coarser | floor layer | floor probe against rho0 g H | "
+            "average density error | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
         "Pressures averaged over the last simulated second in bins one particle spacing tall. "
@@ -208,10 +268,13 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "(kapka.sph.solvers.pressure_terms); DFSPH's pressure is rho0 times its solvers' "
         "kappa. IISPH solves to 0.01% (SPlisHSPlasH's default): at the paper's 0.1% its 3D "
         "column moves and reads 9.5-36% low at its floor from run to run. The floor "
-        "probe is the Shepard-normalised wall point rule of kapka.sph.probes; in 2D it reads "
-        "the first two layers, whose pressures near the density map's floor alternate (about "
-        "-2% and +5% at the probe in the 2D column under DFSPH, while the floor layer across "
-        "the column averages within 1%) (issue 11).",
+        "probe is the Shepard-normalised wall point rule of kapka.sph.probes. In 2D the "
+        "profile error grows with resolution: with h = 2 D a layer's only neighbours along "
+        "gravity are the layers above and below it, so its own pressure cancels from its force "
+        "and odd and even layers form two columns whose offset only the floor sets, the "
+        "staircase of the plot (manual section 8; issue 11). WCSPH's density diffusion "
+        "(wcsph.density_diffusion, kapka.sph.density_diffusion; off by default) smooths it "
+        "away.",
     )
 
 

@@ -14,7 +14,8 @@ A solver declares, as class attributes:
 - ``frame_fields``: the per-frame figures it reports in ``diagnostics`` (iterations);
 - ``particle_fields``: per-particle fields it publishes beyond :data:`PARTICLE_FIELDS`;
 - ``carried``: names of its per-particle arrays that must follow the particles when sorted
-  (its warm start), recorded with every frame as the state a continuation restores;
+  (its warm start), recorded with every frame as the state a continuation restores
+  (``carried_under`` says which a run with given settings keeps);
 - ``state_values``: the per-frame numbers of that state (:meth:`state` and :meth:`restore`);
 - ``couples_bodies``: whether a scene with rigid bodies may use it;
 - ``neighbour_skin``: the skin of its neighbour lists, a fraction of h (kapka.sph.verlet).
@@ -58,10 +59,18 @@ class Solver:
         raise NotImplementedError
 
     @classmethod
-    def state_fields(cls) -> tuple[Field, ...]:
-        """The per-particle state of a continuation: the carried arrays."""
+    def carried_under(cls, settings) -> tuple[str, ...]:
+        """The arrays of ``carried`` that a run with ``settings`` keeps: all of them, unless
+        a solver keeps one only under some setting (and sets ``self.carried`` to match)."""
+        return cls.carried
+
+    @classmethod
+    def state_fields(cls, settings=None) -> tuple[Field, ...]:
+        """The per-particle state of a continuation: the carried arrays (under ``settings``,
+        None: the defaults)."""
+        names = cls.carried_under(settings)
         return tuple(
-            Field(name, "float32", 1, "", f"{cls.name}'s carried {name}") for name in cls.carried
+            Field(name, "float32", 1, "", f"{cls.name}'s carried {name}") for name in names
         )
 
     def state(self) -> dict[str, float]:

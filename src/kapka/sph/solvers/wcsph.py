@@ -2,7 +2,9 @@
 
 Two passes a step, both over the neighbour lists:
 
-1. density by summation (kapka.sph.density), then the equation of state
+1. density by summation (kapka.sph.density), or with ``wcsph.density_diffusion`` > 0 by the
+   continuity equation with density diffusion (kapka.sph.density_diffusion), then the equation
+   of state
    p_i = k (rho_i / rho0 - 1) (Desbrun & Cani 1996) or p_i = k ((rho_i / rho0)^gamma - 1)
    (Tait, Becker & Teschner 2007 Eq. 7), clamped at zero so a free surface does not pull
    particles together;
@@ -24,7 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from ..array_ops import add_scaled, add_scaled_values
 from ..density import density_at
+from ..density_diffusion import density_rates, total_densities
 from ..material import Material
 from ..setting import setting
 from ..targets import two_targets
@@ -41,6 +45,16 @@ class WCSPHSettings:
         "",
         "alpha of Monaghan 1992 artificial viscosity (0 = none; without it a fluid of "
         "viscosity 0 gains energy)",
+        low=0.0,
+        high=1.0,
+    )
+    density_diffusion: float = setting(
+        0.0,
+        "",
+        "delta of the density diffusion of Molteni & Colagrossi 2009 with the hydrostatic "
+        "correction of Fourtakas et al. 2019 (DualSPHysics: 0.1); above 0 the density follows "
+        "the continuity equation instead of the summation, which removes the odd-even pressure "
+        "staircase of a resting 2D column (kapka.sph.density_diffusion)",
         low=0.0,
         high=1.0,
     )
@@ -77,6 +91,20 @@ def density_and_pressure_of(i, x, nbr, count, wall_sum, wall_count, mat, rho, p)
     p[i] = pressure_from_density(density, mat)
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def pressure_of(i, rho, mat, p):
+    """The EOS pressure of fluid particle i from its density."""
+    p[i] = pressure_from_density(rho[i], mat)
+
+
+@two_targets(pressure_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def pressures(rho, mat, p):
+    """:func:`pressure_of` every fluid particle."""
+    for i in prange(rho.shape[0]):
+        pressure_of(i, rho, mat, p)
+
+
 @two_targets(density_and_pressure_of)
 @njit(cache=True, parallel=True, fastmath=True)
 def density_and_pressure(x, nbr, count, wall_sum, wall_count, mat, rho, p):
@@ -101,15 +129,27 @@ class WCSPH(Solver):
     # its acoustic step moves a particle a few hundredths of h: a full neighbour search every
     # few steps only (kapka.sph.verlet)
     neighbour_skin = 0.1
+    # with density diffusion: the fluid's share of each density, which the continuity
+    # equation carries from step to step (empty under summation density)
+    carried = ("fluid_density",)
 
     def __init__(self, sim, settings: WCSPHSettings | None = None):
         settings = settings or WCSPHSettings()
         super().__init__(sim, settings)
         self.sound_speed = sound_speed(sim.scene.fluid)
+        self.carried = self.carried_under(settings)
+        self.fluid_density = np.zeros(0, np.float32)
         alpha_c_h = settings.artificial_viscosity * self.sound_speed * sim.h
         sim.material = sim.material._replace(artificial_viscosity=alpha_c_h)
 
+    @classmethod
+    def carried_under(cls, settings) -> tuple[str, ...]:
+        """The fluid's densities only where the continuity equation carries them."""
+        diffusion = (settings or WCSPHSettings()).density_diffusion
+        return cls.carried if diffusion > 0.0 else ()
+
     def initial_density(self, mat: Material) -> None:
+        self.fluid_density = np.zeros(0, np.float32)
         self._density_and_pressure(mat)
 
     def _density_and_pressure(self, mat: Material) -> None:
@@ -117,7 +157,23 @@ class WCSPH(Solver):
         wall_sum = self.buffer("wall_sum", (sim.particle_count,))
         sim.boundary.volume_sums(sim.x, wall_sum)
         wall_count = sim.boundary.count
-        density_and_pressure(sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat, sim.rho, sim.p)
+        fluid = self.fluid_density
+        if self.settings.density_diffusion == 0.0 or fluid.shape[0] != sim.particle_count:
+            args = (sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat)
+            density_and_pressure(*args, sim.rho, sim.p)
+            if self.settings.density_diffusion == 0.0:
+                return
+            # the continuity equation's first step starts from the summation
+            fluid = self.fluid_density = sim.rho.copy()
+            near = wall_count > 0  # wall_sum is written there only
+            fluid[near] -= mat.rest_density * wall_sum[near]
+        new = fluid <= 0.0  # an inlet's particles (carried arrays grow with zeros): at rest
+        if new.any():
+            fluid[new] = mat.rest_density
+            near = new & (wall_count > 0)
+            fluid[near] -= mat.rest_density * wall_sum[near]
+        total_densities(fluid, wall_sum, wall_count, mat, sim.rho)
+        pressures(sim.rho, mat, sim.p)
 
     def step(self, mat: Material, max_dt: float | None) -> float:
         sim = self.sim
@@ -128,7 +184,17 @@ class WCSPH(Solver):
         self.accelerations(mat, with_pressure=True)
         t = sim.phase("forces", t)
         dt = sim.time_step(self.sound_speed, max_dt)
-        symplectic_euler(sim.x, sim.v, sim.a, dt)
+        if self.settings.density_diffusion == 0.0:
+            symplectic_euler(sim.x, sim.v, sim.a, dt)
+        else:  # the density's rate with the new velocities at the old positions
+            add_scaled(sim.v, sim.a, dt)
+            rate = self.buffer("density_rate", (sim.particle_count,))
+            c = self.sound_speed
+            coefficient = self.settings.density_diffusion * 0.5 * sim.h * c
+            args = (sim.nbr, sim.count, mat, coefficient, 1.0 / (c * c), rate)
+            density_rates(sim.x, sim.v, sim.rho, *args)
+            add_scaled(sim.x, sim.v, dt)
+            add_scaled_values(self.fluid_density, rate, dt)
         sim.phase("integrate", t)
         return dt
 

@@ -5,21 +5,20 @@ import numpy as np
 import pytest
 
 import kapka
-from kapka.sph.density_diffusion import density_rates
+from kapka.sph.density_diffusion import coefficient, density_rates
 from kapka.validate import PRESSURE_TOLERANCE, resting_column
 
 DIFFUSION = {"wcsph.density_diffusion": 0.1}
 
 
-def _rates(sim, rho, v=None):
-    """d rho / dt of the continuity equation with diffusion for densities ``rho``."""
+def _rates(sim, rho):
+    """d rho / dt of the continuity equation with diffusion for densities ``rho``, at rest."""
     c = sim.solver.sound_speed
-    coefficient = 0.1 * 0.5 * sim.h * c
-    v = np.zeros_like(sim.v) if v is None else v
+    delta = DIFFUSION["wcsph.density_diffusion"]
     rate = np.zeros(sim.particle_count)
     rho = rho.astype(np.float32)
-    args = (sim.nbr, sim.count, sim.material, coefficient, 1.0 / c**2, rate)
-    density_rates(sim.x, v, rho, *args)
+    args = (sim.nbr, sim.count, sim.material, coefficient(delta, sim.h, c), 1.0 / c**2, rate)
+    density_rates(sim.x, np.zeros_like(sim.v), rho, *args)
     return rate, rho
 
 
@@ -77,7 +76,7 @@ def test_a_resting_2d_column_with_density_diffusion_has_no_staircase():
     section 8); with the diffusion every layer below the top two is within the case's 2% and
     no layer departs from the mean of its two neighbours by more than 0.3% of rho0 g H."""
     run = resting_column(2, "wcsph", 0.005, DIFFUSION)
-    deviation = (run.profile - run.exact) / run.head
+    deviation = run.deviation
     assert not run.failure and run.worst < PRESSURE_TOLERANCE
     staircase = np.abs(deviation[1:-1] - 0.5 * (deviation[:-2] + deviation[2:]))
     assert staircase.max() < 0.003, f"layer {staircase.argmax() + 1}: {100 * staircase.max():.2f}%"

@@ -102,16 +102,22 @@ class ColumnRun:
 
     particles: int
     centres: np.ndarray  # mean heights of the binned layers kept (m), bottom first
-    profile: np.ndarray  # their mean pressure (Pa)
-    exact: np.ndarray  # rho0 g (H - y) at the centres (Pa)
-    head: float  # rho0 g H (Pa)
-    worst: float  # largest |profile - exact| / (rho0 g H)
-    bottom: float  # the floor layer's
+    deviation: np.ndarray  # their mean pressure minus rho0 g (H - y), over rho0 g H
     probe: float  # the floor probe's mean / (rho0 g H) - 1
     density_error: float
     tolerance: float | None  # the solver's density tolerance (None: WCSPH)
     failure: str
     seconds: float
+
+    @property
+    def worst(self) -> float:
+        """The largest |deviation| (NaN without a layer)."""
+        return float(np.abs(self.deviation).max()) if self.deviation.size else math.nan
+
+    @property
+    def bottom(self) -> float:
+        """The floor layer's |deviation|."""
+        return float(abs(self.deviation[0])) if self.deviation.size else math.nan
 
 
 def resting_column(dim: int, solver: str, radius: float, settings: dict | None = None) -> ColumnRun:
@@ -164,15 +170,10 @@ def resting_column(dim: int, solver: str, radius: float, settings: dict | None =
     profile = sums[keep] / counts[keep]
     exact = rho0 * g * (surface - centres[keep])
     head = rho0 * g * surface
-    deviation = np.abs(profile - exact) / head  # bottom bin first
     return ColumnRun(
         particles=stats.particles,
         centres=centres[keep],
-        profile=profile,
-        exact=exact,
-        head=head,
-        worst=float(deviation.max()) if keep.any() else math.nan,
-        bottom=float(deviation[0]) if keep.any() else math.nan,
+        deviation=(profile - exact) / head,
         probe=float(np.mean(floor) / head - 1.0) if floor else math.nan,
         density_error=float(np.mean(errors)) if errors else math.nan,
         tolerance=tolerance,
@@ -230,9 +231,8 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
                 f"probe {100 * run.probe:+.2f}%, density error {100 * run.density_error:.4f}% "
                 f"({run.seconds:.0f} s)"
             )
-            deviation = 100 * (run.profile - run.exact) / run.head
             ax.plot(
-                deviation,
+                100 * run.deviation,
                 run.centres,
                 marker + "-",
                 ms=3,

@@ -31,6 +31,11 @@ from .periodic import nearest_image
 from .targets import two_targets
 
 
+def coefficient(delta: float, h: float, sound_speed: float) -> float:
+    """delta h_s c of the module docstring, h_s = h / 2 (h: kapka's support radius)."""
+    return delta * 0.5 * h * sound_speed
+
+
 @njit(cache=True, fastmath=True, inline="always")
 def density_rate_of(i, x, v, rho, nbr, count, mat, coefficient, inverse_c2, out):
     """d rho_i / dt of the module docstring into ``out[i]`` (``coefficient`` = delta h_s c,

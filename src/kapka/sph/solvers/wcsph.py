@@ -27,8 +27,8 @@ import numpy as np
 from numba import njit, prange
 
 from ..array_ops import add_scaled, add_scaled_values
-from ..density import density_at
-from ..density_diffusion import density_rates, total_densities
+from ..density import density_at, summation_density
+from ..density_diffusion import coefficient, density_rates, total_densities
 from ..material import Material
 from ..setting import setting
 from ..targets import two_targets
@@ -158,12 +158,12 @@ class WCSPH(Solver):
         sim.boundary.volume_sums(sim.x, wall_sum)
         wall_count = sim.boundary.count
         fluid = self.fluid_density
-        if self.settings.density_diffusion == 0.0 or fluid.shape[0] != sim.particle_count:
+        if self.settings.density_diffusion == 0.0:
             args = (sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat)
             density_and_pressure(*args, sim.rho, sim.p)
-            if self.settings.density_diffusion == 0.0:
-                return
-            # the continuity equation's first step starts from the summation
+            return
+        if fluid.shape[0] != sim.particle_count:  # the continuity's first step: the summation
+            summation_density(sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat, sim.rho)
             fluid = self.fluid_density = sim.rho.copy()
             near = wall_count > 0  # wall_sum is written there only
             fluid[near] -= mat.rest_density * wall_sum[near]
@@ -190,8 +190,8 @@ class WCSPH(Solver):
             add_scaled(sim.v, sim.a, dt)
             rate = self.buffer("density_rate", (sim.particle_count,))
             c = self.sound_speed
-            coefficient = self.settings.density_diffusion * 0.5 * sim.h * c
-            args = (sim.nbr, sim.count, mat, coefficient, 1.0 / (c * c), rate)
+            diffusion = coefficient(self.settings.density_diffusion, sim.h, c)
+            args = (sim.nbr, sim.count, mat, diffusion, 1.0 / (c * c), rate)
             density_rates(sim.x, sim.v, sim.rho, *args)
             add_scaled(sim.x, sim.v, dt)
             add_scaled_values(self.fluid_density, rate, dt)

@@ -88,10 +88,12 @@ def cell_of(i, x, origin, inv_cell, dims, out):
 
 
 @two_targets(cell_of)
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def cell_indices(x, origin, inv_cell, dims, out):
-    """:func:`cell_of` every particle."""
-    for i in prange(x.shape[0]):
+    """:func:`cell_of` every particle. One thread on the CPU, as the gathers below: memory
+    bound, two threads saved 0.04 ms at 100k particles, and compiling it for them cost a
+    first run 0.5 s more (kapka.sph.time_step.max_norms)."""
+    for i in range(x.shape[0]):
         cell_of(i, x, origin, inv_cell, dims, out)
 
 
@@ -262,10 +264,10 @@ def gather_row(i, src, order, dst):
 
 
 @two_targets(gather_row, trips=lambda src, order, dst: order.shape[0])
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def gather_rows(src, order, dst):
-    """dst[i] = src[order[i]] for 2D arrays, in parallel."""
-    for i in prange(order.shape[0]):
+    """dst[i] = src[order[i]] for 2D arrays (one thread on the CPU: :func:`cell_indices`)."""
+    for i in range(order.shape[0]):
         gather_row(i, src, order, dst)
 
 
@@ -276,10 +278,10 @@ def gather_value(i, src, order, dst):
 
 
 @two_targets(gather_value, trips=lambda src, order, dst: order.shape[0])
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def gather_values(src, order, dst):
-    """dst[i] = src[order[i]] for 1D arrays, in parallel."""
-    for i in prange(order.shape[0]):
+    """dst[i] = src[order[i]] for 1D arrays (one thread on the CPU: :func:`cell_indices`)."""
+    for i in range(order.shape[0]):
         gather_value(i, src, order, dst)
 
 

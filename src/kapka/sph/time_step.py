@@ -10,7 +10,7 @@ all capped by the scene's maximum. DFSPH, incompressible, passes c = 0: lambda D
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .targets import two_targets
 
@@ -24,10 +24,11 @@ def symplectic_euler_of(i, x, v, a, dt):
 
 
 @two_targets(symplectic_euler_of)
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, fastmath=True)
 def symplectic_euler(x, v, a, dt):
-    """Symplectic Euler for every particle."""
-    for i in prange(x.shape[0]):
+    """Symplectic Euler for every particle; one thread on the CPU (:func:`max_norms`: why;
+    two threads saved 0.04 ms a step at 100k particles)."""
+    for i in range(x.shape[0]):
         symplectic_euler_of(i, x, v, a, dt)
 
 

@@ -305,7 +305,10 @@ def _faces(lower, upper, solids, d: int, h: float) -> np.ndarray:
     return np.array(rows, np.float64)
 
 
-@njit(cache=True, fastmath=True, inline="always")
+# _node and _trilinear are left to LLVM to inline: inlined by Numba into box_integral's four
+# call sites they made it compile in 2.1 s instead of 0.9 s, for a speed within 5% (manual
+# section 8, "Start to first step")
+@njit(cache=True, fastmath=True)
 def _node(u, n):
     """Table cell and fraction of u in [-1, 1] on n intervals."""
     f = (u + 1.0) * 0.5 * n
@@ -313,7 +316,7 @@ def _node(u, n):
     return i, f - i
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=True)
 def _trilinear(T, u, v, w, n, flat):
     i, a = _node(u, n)
     j, b = _node(v, n)

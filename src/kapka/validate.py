@@ -272,7 +272,8 @@ def hydrostatic(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResul
         "profile error grows with resolution: with h = 2 D a layer's only neighbours along "
         "gravity are the layers above and below it, so its own pressure cancels from its force "
         "and odd and even layers form two columns whose offset only the floor sets, the "
-        "staircase of the plot (manual section 8; issue 11). WCSPH's density diffusion "
+        "staircase of the plot, while above the floor's layers the column loses its lattice "
+        "(manual section 8; issue 11). WCSPH's density diffusion "
         "(wcsph.density_diffusion, kapka.sph.density_diffusion; off by default) smooths it "
         "away.",
     )

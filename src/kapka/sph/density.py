@@ -3,7 +3,7 @@ Eq. 6, with the boundary's share of Akinci et al. 2012, Eq. 6, computed by the b
 
 import math
 
-from numba import njit, prange
+from numba import njit
 
 from .kernels import kernel_w
 from .periodic import nearest_image
@@ -25,8 +25,10 @@ def density_at(i, x, nbr, count, wall_sum, wall_count, mat):
     return mat.mass * fluid + mat.rest_density * wall_sum[i]
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, fastmath=True)
 def summation_density(x, nbr, count, wall_sum, wall_count, mat, rho):
-    """rho_i of every fluid particle."""
-    for i in prange(x.shape[0]):
+    """rho_i of every fluid particle. One thread: the solvers call it once, at the start of
+    a run (their steps have loops of their own), where two threads would cost the first run's
+    compilation 0.5 s more than they save (manual section 8, "Start to first step")."""
+    for i in range(x.shape[0]):
         rho[i] = density_at(i, x, nbr, count, wall_sum, wall_count, mat)

@@ -93,6 +93,23 @@ def test_particles_from_an_inlet_start_at_the_rest_density():
     assert np.abs(sim.rho / sim.scene.fluid.rest_density - 1.0).max() < 0.05
 
 
+def test_a_spreading_jet_keeps_its_density_and_the_walls_push_it_off():
+    """The inviscid 2D dam break at a/25 for 0.4 s, its jet running up the far wall: under
+    the diffusion no density falls below rho0 (the continuity's floor), and the walls' contact
+    (kapka.sph.boundary.koschier2017) stops fewer particles than under summation density, the
+    wall's pressure pushing the jet off. Without the floor the jet's density fell to 600 kg/m^3
+    and the contact stopped 1.7 times as many as under summation (a/50, 0.6 s)."""
+    base = {"fluid.particle_radius": 0.05715 / 50, "fluid.viscosity": 0.0}
+    contacts = {}
+    for name, extra in (("summation", {}), ("diffusion", DIFFUSION)):
+        scene = kapka.load_scene("dam_break_2d", {**base, **extra, "simulation.duration": 0.4})
+        sim = kapka.Simulation(scene)
+        assert sim.run().status == "completed"
+        contacts[name] = sim.stats.wall_contacts
+    assert sim.rho.min() >= scene.fluid.rest_density * (1.0 - 1e-6)
+    assert contacts["diffusion"] < contacts["summation"], contacts
+
+
 def test_the_gpu_refuses_density_diffusion_in_one_line():
     from kapka.gpu_simulation import gpu_problem
 

@@ -12,7 +12,12 @@ rho^H_ji is the density difference of the hydrostatic column between j and i und
 EOS (under Tait's, its linearisation at rho0, within the 1% compression of WCSPH), so the
 diffusion smooths what departs from hydrostatics and leaves a resting column alone. The sums
 run over the fluid; the walls' share of the density stays the summation's (kapka.sph.boundary),
-the fluid's is the integral of the first line.
+the fluid's is the integral of the first line, held where it would take the total below rho0:
+a liquid does not rarefy, and the EOS gives no pressure below rho0 anyway. Without that floor
+a jet's density kept falling as it spread (600 kg/m^3 in the spray of a dam break), so that the
+wall's share could not lift it back above rho0 and no pressure pushed it off the wall: the
+walls' contact stopped 46,279 particles in the first 0.6 s of the inviscid 2D dam break at a/50,
+2,630 with the floor (summation density: 26,878).
 
 Why: summation density ties the pressure to the particles' arrangement. At h = 2 spacings a
 layer's pressure gradient sees only the layers next to it, so odd and even layers of a resting
@@ -69,8 +74,10 @@ def density_rates(x, v, rho, nbr, count, mat, coefficient, inverse_c2, out):
 
 @njit(cache=True, fastmath=True, inline="always")
 def total_density_of(i, fluid, wall_sum, wall_count, mat, rho):
-    """rho_i = the fluid's share ``fluid[i]`` plus rho0 times the walls' volume sum."""
+    """rho_i = the fluid's share ``fluid[i]`` plus rho0 times the walls' volume sum, the
+    share raised where the total would be below rho0 (module docstring)."""
     wall = mat.rest_density * wall_sum[i] if wall_count[i] > 0 else 0.0
+    fluid[i] = max(fluid[i], mat.rest_density - wall)
     rho[i] = fluid[i] + wall
 
 

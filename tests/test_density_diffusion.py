@@ -94,7 +94,7 @@ def test_particles_from_an_inlet_start_at_the_rest_density():
 
 
 def test_a_spreading_jet_keeps_its_density_and_the_walls_push_it_off():
-    """The inviscid 2D dam break at a/25 for 0.4 s, its jet running up the far wall: under
+    """The 2D dam break at a/25 without fluid viscosity for 0.4 s, its jet up the far wall: under
     the diffusion no density falls below rho0 (the continuity's floor), and the walls' contact
     (kapka.sph.boundary.koschier2017) stops fewer particles than under summation density, the
     wall's pressure pushing the jet off. Without the floor the jet's density fell to 600 kg/m^3

@@ -16,8 +16,8 @@ the fluid's is the integral of the first line, held where it would take the tota
 a liquid does not rarefy, and the EOS gives no pressure below rho0 anyway. Without that floor
 a jet's density kept falling as it spread (600 kg/m^3 in the spray of a dam break), so that the
 wall's share could not lift it back above rho0 and no pressure pushed it off the wall: the
-walls' contact stopped 46,279 particles in the first 0.6 s of the inviscid 2D dam break at a/50,
-2,630 with the floor (summation density: 26,878).
+walls' contact stopped 46,279 particles in the first 0.6 s of the 2D dam break at a/50 without
+fluid viscosity, 2,630 with the floor (summation density: 26,878).
 
 Why: summation density ties the pressure to the particles' arrangement. At h = 2 spacings a
 layer's pressure gradient sees only the layers next to it, so odd and even layers of a resting

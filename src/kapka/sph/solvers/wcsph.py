@@ -167,11 +167,8 @@ class WCSPH(Solver):
             fluid = self.fluid_density = sim.rho.copy()
             near = wall_count > 0  # wall_sum is written there only
             fluid[near] -= mat.rest_density * wall_sum[near]
-        new = fluid <= 0.0  # an inlet's particles (carried arrays grow with zeros): at rest
-        if new.any():
-            fluid[new] = mat.rest_density
-            near = new & (wall_count > 0)
-            fluid[near] -= mat.rest_density * wall_sum[near]
+        # the floor of total_densities starts an inlet's particles (carried arrays grow with
+        # zeros) at rho0
         total_densities(fluid, wall_sum, wall_count, mat, sim.rho)
         pressures(sim.rho, mat, sim.p)
 

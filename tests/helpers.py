@@ -8,6 +8,7 @@ import sys
 import numpy as np
 
 import kapka
+from kapka.validate import resting_column
 
 
 def kapka_cli(*args, cwd=None):
@@ -71,35 +72,9 @@ def layer_errors(
     """2D column 0.4 m deep at rest under ``solver`` at its ``max_error``: the time-averaged
     pressure of the particles two spacings or more from the side walls, in layers one spacing
     tall from the floor up to two layers below the surface, minus rho0 g (H - y), over
-    rho0 g H."""
-    overrides = {
-        "simulation.solver": solver,
-        "fluid.particle_radius": radius,
-        f"{solver}.max_error": max_error,
-        "walls.method": walls,
-    }
-    scene = kapka.load_scene("hydrostatic", overrides)
-    rho0, g, fill, s = scene.fluid.rest_density, scene.gravity, 0.4, scene.spacing
-    samples = []
-    kapka.simulate(
-        scene,
-        on_frame=lambda f, _: (
-            samples.append((f.position, f.pressure))
-            if f.time >= scene.simulation.duration - 1.0
-            else None
-        ),
-    )
-    x = np.concatenate([a for a, _ in samples])
-    p = np.concatenate([b for _, b in samples]).astype(np.float64)
-    width = scene.blocks[0].max[0]
-    interior = (x[:, 0] > 2 * s) & (x[:, 0] < width - 2 * s)
-    y = x[:, 1]
-    errors = []
-    for lower in np.arange(0.0, fill - 2 * s, s):
-        inside = interior & (y >= lower) & (y < lower + s)
-        exact = rho0 * g * (fill - y[inside].mean())
-        errors.append(abs(p[inside].mean() - exact) / (rho0 * g * fill))
-    return np.array(errors)
+    rho0 g H, in magnitude (kapka.validate.resting_column)."""
+    settings = {f"{solver}.max_error": max_error, "walls.method": walls}
+    return np.abs(resting_column(2, solver, radius, settings, strip=2).deviation)
 
 
 def whole_and_resumed(scene, folder, after: float) -> tuple[list, list]:

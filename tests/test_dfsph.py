@@ -134,7 +134,7 @@ def test_density_and_divergence_solvers_reach_their_tolerances():
 
 def test_column_at_rest_has_the_hydrostatic_pressure():
     """At the default tolerance (0.01%) and 40 layers: every layer within 2.5% of rho0 g H,
-    the floor's included (measured: 1.9% at the fourth layer, 0.6% at the floor). With the
+    the floor's included (measured: 2.38% at the second layer, 0.79% at the floor). With the
     walls pushing with the particle's own kappa the floor layer read 71% high; mirrored but
     with the whole last kappa as the warm start, the column bounced and read 20% high
     (kapka.sph.solvers.dfsph)."""

@@ -103,8 +103,8 @@ def test_a_resting_column_is_an_equilibrium_of_the_mirrored_walls():
 
 def test_column_at_rest_has_the_hydrostatic_pressure():
     """At the paper's tolerance (0.1%, ten times the default) and 40 layers: every layer
-    within 3% of rho0 g H, the floor's included (measured: 2.5% at the third layer, 1.4% at
-    the floor; 70% at the floor when the walls pushed with the particle's own pressure)."""
+    within 3% of rho0 g H, the floor's included (measured: 2.01%, the largest, at the floor;
+    70% there when the walls pushed with the particle's own pressure)."""
     errors = layer_errors("iisph", 0.005, 1e-3)
     assert errors.max() < 0.03, f"{100 * errors.max():.2f}%"
 

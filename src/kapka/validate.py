@@ -120,12 +120,15 @@ class ColumnRun:
         return float(abs(self.deviation[0])) if self.deviation.size else math.nan
 
 
-def resting_column(dim: int, solver: str, radius: float, settings: dict | None = None) -> ColumnRun:
+def resting_column(
+    dim: int, solver: str, radius: float, settings: dict | None = None, strip: int = 0
+) -> ColumnRun:
     """The scene ``hydrostatic`` (0.2 m wide, 0.4 m deep; in 3D 0.2 x 0.4 x 0.2 m) at particle
     radius ``radius`` under ``solver``: pressures averaged over the last simulated second in
     bins one particle spacing tall, against rho0 g (H - y) below the top two layers (H: the
     settled surface, lowered by rho0 g H^2 / 2k by WCSPH's linear EOS), and a pressure probe on
-    the floor's centre against rho0 g H; ``settings``: more of the scene's settings."""
+    the floor's centre against rho0 g H; ``settings``: more of the scene's settings; ``strip``:
+    the particles within that many spacings of a side wall left out of the bins."""
     floor_centre = [0.1, 0.0, 0.1][:dim]
     overrides = {
         "fluid.particle_radius": radius,
@@ -154,9 +157,13 @@ def resting_column(dim: int, solver: str, radius: float, settings: dict | None =
 
     def on_frame(frame, sim):
         if frame.time >= since - 1e-9:
-            which = np.clip(np.digitize(frame.position[:, 1], bins) - 1, 0, len(bins) - 1)
-            np.add.at(sums, which, frame.pressure)
-            np.add.at(heights, which, frame.position[:, 1])
+            x = frame.position
+            inside = np.ones(len(x), bool)
+            for axis in (0, 2)[: dim - 1]:  # the side walls at 0 and 0.2 m
+                inside &= (x[:, axis] > strip * s) & (x[:, axis] < 0.2 - strip * s)
+            which = np.clip(np.digitize(x[inside, 1], bins) - 1, 0, len(bins) - 1)
+            np.add.at(sums, which, frame.pressure[inside])
+            np.add.at(heights, which, x[inside, 1])
             np.add.at(counts, which, 1)
             errors.append(frame.density_error)
             floor.append(frame.probes[0])

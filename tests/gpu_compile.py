@@ -37,6 +37,7 @@ def loops_of_a_step(overrides: dict) -> dict:
             for model in ("akinci2013", "becker2007")
         ]
         runs += [{"walls.method": "akinci2012"}]  # the boundary particles' loops
+        runs += [{"wcsph.density_diffusion": 0.1}]  # the continuity equation's loops
         scenes = [("cube", overrides | run) for run in runs] + [("poiseuille_2d", {})]
         for name, scene_overrides in scenes:
             sim = Simulation(kapka.load_scene(name, scene_overrides))

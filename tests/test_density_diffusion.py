@@ -109,11 +109,3 @@ def test_a_spreading_jet_keeps_its_density_and_the_walls_push_it_off():
         contacts[name] = sim.stats.wall_contacts
     assert sim.rho.min() >= scene.fluid.rest_density * (1.0 - 1e-6)
     assert contacts["diffusion"] < contacts["summation"], contacts
-
-
-def test_the_gpu_refuses_density_diffusion_in_one_line():
-    from kapka.gpu_simulation import gpu_problem
-
-    assert gpu_problem(kapka.load_scene("dam_break")) is None
-    problem = gpu_problem(kapka.load_scene("dam_break", DIFFUSION))
-    assert "wcsph.density_diffusion" in problem and "\n" not in problem

@@ -45,6 +45,7 @@ TANK = {
 # round-off that grows over the steps. Any orchestration error (a wrong neighbour, order or
 # array) shows orders of magnitude above these.
 ROUND_OFF = 1e-5 if simulated() else 1e-4
+DIFFUSION = {"simulation.solver": "wcsph", "wcsph.density_diffusion": 0.1}
 
 
 def gpu_simulation(scene):
@@ -187,6 +188,23 @@ def test_inlets_and_outlets_follow_the_cpu_run():
     assert cpu.inflow_energy > 0 and (cpu.release > cpu.time).any()
 
 
+@pytest.mark.parametrize("where", ["tank", "inflow"])
+def test_wcsph_with_density_diffusion_follows_the_cpu_run(where):
+    """The continuity equation's fluid densities, carried from step to step (and grown with
+    an inlet's layers), are the CPU's to round-off, not just to a warm start's 10%."""
+    scene = kapka.load_scene("cube", (TANK if where == "tank" else INFLOW) | DIFFUSION)
+    a, b = follow(scene, ROUND_OFF, steps=6)
+    rho0 = scene.fluid.rest_density
+    np.testing.assert_allclose(
+        b.state["fluid_density"], a.state["fluid_density"], atol=ROUND_OFF * rho0
+    )
+    assert np.abs(a.velocity).max() > 0.01
+    share = a.state["fluid_density"]
+    # set for every particle but a layer the inlet emitted in the last step (its next density
+    # starts it at rho0 less the wall's share)
+    assert ((share > 0.5 * rho0) | (share == 0)).all() and (share > 0).mean() > 0.8
+
+
 def follow(scene, tolerance: float, steps: int):
     """Run ``scene`` on the CPU and the GPU for ``steps`` steps, compare every step's length
     and iterations and the end's fields, warm start and energy; returns both last frames."""
@@ -308,6 +326,9 @@ def test_every_kernel_compiles_for_an_h100():
         "energy_of",
         "acceleration_of",
         "density_and_pressure_of",
+        "fluid_share_of",
+        "density_rate_of",
+        "total_density_of",
         "wall_force_of",
         "neighbours_of",
         "periodic_neighbours_of",

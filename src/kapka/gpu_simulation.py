@@ -10,12 +10,12 @@ back to the host once per output frame (into pinned buffers, reused from frame t
 the energy budget, the probes and the recorder, which writes it in a thread of its own while
 the next steps run (recording.WriterThread).
 
-What runs on the GPU so far: the solvers of ``GPU_SOLVERS``, surface tension, periodic
-axes, inlets and outlets (their layers made on the host, appended, held, let go and taken on
-the device: kapka.inlets' loops), both wall methods and mesh walls (the boundary particles
-sorted once into the GPU's grid; a density map and mesh particles added up by
-kapka.sph.boundary.combined's loops). A scene with rigid bodies is refused with one line
-before anything runs (:func:`gpu_problem`).
+What runs on the GPU so far: the solvers of ``GPU_SOLVERS`` (WCSPH with its density
+diffusion too), surface tension, periodic axes, inlets and outlets (their layers made on the
+host, appended, held, let go and taken on the device: kapka.inlets' loops), both wall methods
+and mesh walls (the boundary particles sorted once into the GPU's grid; a density map and
+mesh particles added up by kapka.sph.boundary.combined's loops). A scene with rigid bodies
+is refused with one line before anything runs (:func:`gpu_problem`).
 """
 
 from __future__ import annotations
@@ -46,11 +46,6 @@ def gpu_problem(scene: Scene) -> str | None:
             scene.simulation.solver != "dfsph"
             or scene.solver_settings("dfsph").linear_solver == "jacobi",
             "dfsph.linear_solver = mprgp",
-        ),
-        (
-            scene.simulation.solver != "wcsph"
-            or scene.solver_settings("wcsph").density_diffusion == 0.0,
-            "wcsph.density_diffusion",
         ),
     )
     for fine, what in checks:

@@ -29,8 +29,10 @@ The pair term is antisymmetric in i and j, so sum_i V_i (d rho_i / dt) of the di
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
+from .density import density_at
 from .kernels import kernel_grad_factor
 from .periodic import nearest_image
 from .targets import two_targets
@@ -70,6 +72,23 @@ def density_rates(x, v, rho, nbr, count, mat, coefficient, inverse_c2, out):
     """:func:`density_rate_of` every fluid particle."""
     for i in prange(x.shape[0]):
         density_rate_of(i, x, v, rho, nbr, count, mat, coefficient, inverse_c2, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def fluid_share_of(i, x, nbr, count, wall_sum, wall_count, mat, fluid):
+    """The fluid's share of particle i's summation density, rho_i - rho0 sum_b V_b W_ib, into
+    ``fluid[i]``: where the continuity equation starts a run."""
+    total = np.float32(density_at(i, x, nbr, count, wall_sum, wall_count, mat))
+    fluid[i] = total - mat.rest_density * wall_sum[i] if wall_count[i] > 0 else total
+
+
+@two_targets(fluid_share_of)
+@njit(cache=True, fastmath=True)
+def fluid_shares(x, nbr, count, wall_sum, wall_count, mat, fluid):
+    """:func:`fluid_share_of` every fluid particle. One thread on the CPU: once a run
+    (kapka.sph.density.summation_density: why)."""
+    for i in range(x.shape[0]):
+        fluid_share_of(i, x, nbr, count, wall_sum, wall_count, mat, fluid)
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -27,11 +27,11 @@ import numpy as np
 from numba import njit, prange
 
 from ..array_ops import add_scaled, add_scaled_values
-from ..density import density_at, summation_density
-from ..density_diffusion import coefficient, density_rates, total_densities
+from ..density import density_at
+from ..density_diffusion import coefficient, density_rates, fluid_shares, total_densities
 from ..material import Material
 from ..setting import setting
-from ..targets import two_targets
+from ..targets import empty, two_targets
 from ..time_step import symplectic_euler
 from .base import Solver
 
@@ -163,10 +163,8 @@ class WCSPH(Solver):
             density_and_pressure(*args, sim.rho, sim.p)
             return
         if fluid.shape[0] != sim.particle_count:  # the continuity's first step: the summation
-            summation_density(sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat, sim.rho)
-            fluid = self.fluid_density = sim.rho.copy()
-            near = wall_count > 0  # wall_sum is written there only
-            fluid[near] -= mat.rest_density * wall_sum[near]
+            fluid = self.fluid_density = empty(sim.particle_count, np.float32, like=sim.x)
+            fluid_shares(sim.x, sim.nbr, sim.count, wall_sum, wall_count, mat, fluid)
         # the floor of total_densities starts an inlet's particles (carried arrays grow with
         # zeros) at rho0
         total_densities(fluid, wall_sum, wall_count, mat, sim.rho)

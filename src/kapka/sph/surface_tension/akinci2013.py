@@ -72,8 +72,9 @@ def strength(sigma, dimension, diameter, h, mass, volume):
 
 @njit(cache=True, fastmath=True, inline="always")
 def surface_normal_of(i, x, rho, nbr, count, mat, out):
-    """n_i = h sum_j (m_j / rho_j) grad W_ij (Akinci et al. 2013, Eq. 3): zero inside the
-    fluid, about the outward unit normal at its surface."""
+    """n_i = h sum_j (m_j / rho_j) grad W_ij (Akinci et al. 2013, Eq. 3; grad W_ij points from
+    x_i towards x_j): zero inside the fluid, at its surface about the unit normal into the
+    fluid (|n| = 1.11 on a ball of shells 2 mm apart, h = 4 mm), as SPlisHSPlasH's."""
     inv_h = 1.0 / mat.h
     n0 = 0.0
     n1 = 0.0

@@ -81,6 +81,30 @@ def test_a_mesh_block_fills_the_mesh_with_fluid():
     assert sim.particle_count == pytest.approx(expected, rel=0.1)
 
 
+def test_the_inside_test_goes_in_chunks_that_bound_its_memory(monkeypatch):
+    """trimesh's ray test holds every ray-triangle candidate pair at once: a 20,480-triangle
+    ellipsoid filled at 1.5 mm took 12.6 GB at its peak in one call, 0.54 GB in chunks."""
+    import trimesh
+
+    from kapka import meshes
+
+    ball = trimesh.creation.icosphere(subdivisions=3)  # 1,280 triangles
+    points = np.random.default_rng(0).uniform(-1.2, 1.2, (20_000, 3))
+    whole = ball.contains(points)
+    monkeypatch.setattr(meshes, "CANDIDATE_PAIRS", 2_000_000)
+    sizes = []
+    contains = trimesh.Trimesh.contains
+
+    def counted(mesh, chunk):
+        sizes.append(len(chunk))
+        return contains(mesh, chunk)
+
+    monkeypatch.setattr(trimesh.Trimesh, "contains", counted)
+    np.testing.assert_array_equal(inside(ball, points), whole)
+    assert len(sizes) == 13 and max(sizes) * len(ball.faces) <= 2_000_000
+    assert 0.2 < whole.mean() < 0.4  # the ball's share of the cube: 4.19 / 13.8
+
+
 def test_mesh_errors_are_one_line(tmp_path):
     open_mesh = tmp_path / "open.obj"
     open_mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")

@@ -23,6 +23,7 @@ from numba import njit, prange
 
 BUILTIN_FOLDER = resources.files("kapka.data").joinpath("meshes")
 SUFFIXES = (".obj", ".stl", ".ply")
+CANDIDATE_PAIRS = 4_000_000  # ray-triangle pairs that one chunk of inside() may test
 CLEARANCE = 0.45  # of the spacing: the least distance of fluid and wall particles from a mesh
 
 
@@ -190,10 +191,17 @@ def near_surface(mesh, points: np.ndarray, distance: float) -> np.ndarray:
 
 
 def inside(mesh, points: np.ndarray) -> np.ndarray:
-    """Which points lie inside the closed mesh."""
-    if len(points) == 0:
-        return np.zeros(0, bool)
-    return np.asarray(mesh.contains(np.asarray(points, float)), bool)
+    """Which points lie inside the closed mesh, by trimesh's ray test, a chunk of points at a
+    time: the test holds every candidate pair of a ray and a triangle at once (72 bytes each,
+    up to all the triangles for a ray), so that a fine mesh and a fine fill at once exhausted
+    the memory (a 20,480-triangle ball filled at 1 mm: 93 M pairs, 6.25 GiB for one of its
+    arrays). A chunk holds at most CANDIDATE_PAIRS pairs (a few hundred MB)."""
+    points = np.asarray(points, float)
+    result = np.zeros(len(points), bool)
+    step = max(1, CANDIDATE_PAIRS // max(len(mesh.faces), 1))
+    for start in range(0, len(points), step):
+        result[start : start + step] = mesh.contains(points[start : start + step])
+    return result
 
 
 def fill(mesh, spacing: float) -> np.ndarray:

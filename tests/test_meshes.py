@@ -81,28 +81,22 @@ def test_a_mesh_block_fills_the_mesh_with_fluid():
     assert sim.particle_count == pytest.approx(expected, rel=0.1)
 
 
-def test_the_inside_test_goes_in_chunks_that_bound_its_memory(monkeypatch):
-    """trimesh's ray test holds every ray-triangle candidate pair at once: a 20,480-triangle
-    ellipsoid filled at 1.5 mm took 12.6 GB at its peak in one call, 0.54 GB in chunks."""
+def test_the_inside_test_is_the_winding_number_and_agrees_with_trimesh():
+    """Points inside a ball's mesh by winding number (either orientation of its faces) are
+    those of trimesh's ray test, away from the surface; trimesh's test had held every
+    ray-triangle pair at once (a 20,480-triangle ellipsoid filled at 1.5 mm: 12.6 GB, 37 s;
+    now 0.19 GB, 4 s)."""
     import trimesh
 
-    from kapka import meshes
-
-    ball = trimesh.creation.icosphere(subdivisions=3)  # 1,280 triangles
+    ball = trimesh.creation.icosphere(subdivisions=3)  # 1,280 triangles, radius 1
     points = np.random.default_rng(0).uniform(-1.2, 1.2, (20_000, 3))
-    whole = ball.contains(points)
-    monkeypatch.setattr(meshes, "CANDIDATE_PAIRS", 2_000_000)
-    sizes = []
-    contains = trimesh.Trimesh.contains
-
-    def counted(mesh, chunk):
-        sizes.append(len(chunk))
-        return contains(mesh, chunk)
-
-    monkeypatch.setattr(trimesh.Trimesh, "contains", counted)
-    np.testing.assert_array_equal(inside(ball, points), whole)
-    assert len(sizes) == 13 and max(sizes) * len(ball.faces) <= 2_000_000
-    assert 0.2 < whole.mean() < 0.4  # the ball's share of the cube: 4.19 / 13.8
+    radius = np.linalg.norm(points, axis=1)
+    clear = np.abs(radius - 0.99) > 0.02  # the facets lie between r = 0.98 and 1
+    result = inside(ball, points)
+    np.testing.assert_array_equal(result[clear], ball.contains(points[clear]))
+    assert 0.2 < result.mean() < 0.4  # the ball's share of the cube: 4.19 / 13.8
+    flipped = trimesh.Trimesh(ball.vertices, ball.faces[:, ::-1], process=False)
+    np.testing.assert_array_equal(inside(flipped, points), result)
 
 
 def test_mesh_errors_are_one_line(tmp_path):

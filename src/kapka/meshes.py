@@ -23,7 +23,6 @@ from numba import njit, prange
 
 BUILTIN_FOLDER = resources.files("kapka.data").joinpath("meshes")
 SUFFIXES = (".obj", ".stl", ".ply")
-CANDIDATE_PAIRS = 4_000_000  # ray-triangle pairs that one chunk of inside() may test
 CLEARANCE = 0.45  # of the spacing: the least distance of fluid and wall particles from a mesh
 
 
@@ -190,17 +189,50 @@ def near_surface(mesh, points: np.ndarray, distance: float) -> np.ndarray:
     return near_points(points, samples, distance)
 
 
+@njit(cache=True, parallel=True, fastmath=True)
+def winding_numbers(points, triangles):
+    """The winding number of the closed surface ``triangles`` (m, 3, 3) about each point: the
+    solid angles of its triangles summed over 4 pi (Van Oosterom & Strackee 1983,
+    "The solid angle of a plane triangle", Eq. 8; Jacobson et al. 2013, "Robust inside-outside
+    segmentation using generalized winding numbers"): +-1 inside, 0 outside."""
+    out = np.empty(points.shape[0])
+    for i in prange(points.shape[0]):
+        total = 0.0
+        for t in range(triangles.shape[0]):
+            a0 = triangles[t, 0, 0] - points[i, 0]
+            a1 = triangles[t, 0, 1] - points[i, 1]
+            a2 = triangles[t, 0, 2] - points[i, 2]
+            b0 = triangles[t, 1, 0] - points[i, 0]
+            b1 = triangles[t, 1, 1] - points[i, 1]
+            b2 = triangles[t, 1, 2] - points[i, 2]
+            c0 = triangles[t, 2, 0] - points[i, 0]
+            c1 = triangles[t, 2, 1] - points[i, 1]
+            c2 = triangles[t, 2, 2] - points[i, 2]
+            la = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+            lb = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+            lc = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            volume = a0 * (b1 * c2 - b2 * c1) + a1 * (b2 * c0 - b0 * c2) + a2 * (b0 * c1 - b1 * c0)
+            ab = a0 * b0 + a1 * b1 + a2 * b2
+            bc = b0 * c0 + b1 * c1 + b2 * c2
+            ca = c0 * a0 + c1 * a1 + c2 * a2
+            total += 2.0 * math.atan2(volume, la * lb * lc + ab * lc + bc * la + ca * lb)
+        out[i] = total / (4.0 * math.pi)
+    return out
+
+
 def inside(mesh, points: np.ndarray) -> np.ndarray:
-    """Which points lie inside the closed mesh, by trimesh's ray test, a chunk of points at a
-    time: the test holds every candidate pair of a ray and a triangle at once (72 bytes each,
-    up to all the triangles for a ray), so that a fine mesh and a fine fill at once exhausted
-    the memory (a 20,480-triangle ball filled at 1 mm: 93 M pairs, 6.25 GiB for one of its
-    arrays). A chunk holds at most CANDIDATE_PAIRS pairs (a few hundred MB)."""
-    points = np.asarray(points, float)
+    """Which points lie inside the closed mesh: winding number above one half in magnitude
+    (:func:`winding_numbers`; either orientation of the faces). trimesh's ray test, used
+    before, held every candidate pair of a ray and a triangle at once: a 20,480-triangle
+    ellipsoid filled at 1 mm exhausted the memory, at 1.5 mm it took 37 s and 12.6 GB."""
+    points = np.asarray(points, np.float64)
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    lower, upper = mesh.bounds
+    candidates = np.flatnonzero(((points >= lower) & (points <= upper)).all(axis=1))
     result = np.zeros(len(points), bool)
-    step = max(1, CANDIDATE_PAIRS // max(len(mesh.faces), 1))
-    for start in range(0, len(points), step):
-        result[start : start + step] = mesh.contains(points[start : start + step])
+    triangles = np.ascontiguousarray(mesh.triangles, np.float64)
+    result[candidates] = np.abs(winding_numbers(points[candidates], triangles)) > 0.5
     return result
 
 

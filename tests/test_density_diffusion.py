@@ -85,8 +85,7 @@ def test_a_resting_2d_column_with_density_diffusion_has_no_staircase():
 def test_particles_from_an_inlet_start_at_the_rest_density():
     """The spout of ``pour`` under WCSPH with diffusion, 0.05 s: each particle the inlet lets
     in (the continuity's carried densities grow with zeros; the floor raises them) starts at
-    rho0, so every density
-    stays within 5% of it and the run completes."""
+    rho0, so every density stays within 5% of it and the run completes."""
     overrides = {"simulation.solver": "wcsph", "simulation.duration": 0.05, **DIFFUSION}
     sim = kapka.Simulation(kapka.load_scene("pour", overrides))
     stats = sim.run()

@@ -150,6 +150,7 @@ def resting_column(
     tolerance = _tolerance(scene)
     fill, s = 0.4, scene.spacing
     surface = fill * (1 - rho0 * g * fill / (2 * k)) if tolerance is None else fill
+    far = scene.blocks[0].max
     bins = np.arange(0.0, fill + s, s)
     sums, heights = np.zeros(len(bins)), np.zeros(len(bins))
     counts, errors, floor = np.zeros(len(bins)), [], []
@@ -159,8 +160,8 @@ def resting_column(
         if frame.time >= since - 1e-9:
             x = frame.position
             inside = np.ones(len(x), bool)
-            for axis in (0, 2)[: dim - 1]:  # the side walls at 0 and 0.2 m
-                inside &= (x[:, axis] > strip * s) & (x[:, axis] < 0.2 - strip * s)
+            for axis in (0, 2)[: dim - 1]:  # the side walls, at 0 and at the block's far side
+                inside &= (x[:, axis] > strip * s) & (x[:, axis] < far[axis] - strip * s)
             which = np.clip(np.digitize(x[inside, 1], bins) - 1, 0, len(bins) - 1)
             np.add.at(sums, which, frame.pressure[inside])
             np.add.at(heights, which, x[inside, 1])

@@ -69,6 +69,8 @@ def device_only_loops() -> list:
         (array_ops._zero_where_below, (f32, f32, s)),
         (array_ops._positive_sum, (f32,)),
         (array_ops._positive_sum, (f64,)),
+        (array_ops._zero_rows, (vec,)),
+        (array_ops._zero_values, (f32,)),
         (grid.gather_values, (f64, i64, f64)),  # release times follow the sort
         (grid.gather_rows, (vec, i64, vec)),  # the held particles
         (inlets.outlet_flags, (vec, nt.float64[:, :, ::1], u8, u8)),

@@ -170,10 +170,10 @@ def test_a_local_workers_threads_survive_a_compile_after_its_pool_started(tmp_pa
 
 
             def task():
-                from kapka.sph.array_ops import zero_values
+                from kapka.sph.array_ops import _zero_values
 
                 share_cores()
-                zero_values(np.ones(10, np.float32))  # cached: starts the pool
+                _zero_values(np.ones(10, np.float32))  # a parallel kernel: starts the pool
 
                 @numba.njit(parallel=True)
                 def fresh(x):

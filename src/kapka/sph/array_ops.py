@@ -142,10 +142,17 @@ def zero_row(i, y):
 
 @two_targets(zero_row)
 @njit(cache=True, parallel=True, fastmath=True)
-def zero_rows(y):
-    """y[:] = 0 for a 2D array."""
+def _zero_rows(y):
     for i in prange(y.shape[0]):
         zero_row(i, y)
+
+
+def zero_rows(y) -> None:
+    """y[:] = 0 for a 2D array."""
+    if on_device(y):
+        _zero_rows(y)
+    else:
+        y[:] = 0.0
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -155,10 +162,17 @@ def zero_value(i, y):
 
 @two_targets(zero_value)
 @njit(cache=True, parallel=True, fastmath=True)
-def zero_values(y):
-    """y[:] = 0 for a 1D array."""
+def _zero_values(y):
     for i in prange(y.shape[0]):
         zero_value(i, y)
+
+
+def zero_values(y) -> None:
+    """y[:] = 0 for a 1D array."""
+    if on_device(y):
+        _zero_values(y)
+    else:
+        y[:] = 0.0
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -201,6 +215,14 @@ def positive_mean(y) -> float:
     if on_device(y):
         return _positive_sum(y) / y.shape[0]
     return float(np.maximum(y, 0.0).mean())
+
+
+def nonnegative_mean(y) -> float:
+    """The mean of a non-empty 1D array of entries >= 0 (positive_mean without the host's
+    clipped copy: 25 us instead of 76 us at 100k entries)."""
+    if on_device(y):
+        return _positive_sum(y) / y.shape[0]
+    return float(y.mean())
 
 
 def any_positive(y) -> bool:

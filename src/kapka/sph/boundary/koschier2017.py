@@ -445,17 +445,16 @@ def reach_of(i, x, lower, upper, h, count):
         if meets and not inside:
             near = 1
     count[i] = near
-    return near
 
 
-@two_targets(reach_of, total="int64")
+@two_targets(reach_of)
 @njit(cache=True, parallel=True)
 def within_reach(x, lower, upper, h, count):
-    """:func:`reach_of` of every particle; returns how many have a solid within reach."""
-    total = 0
+    """:func:`reach_of` of every particle. No sum of them: as a parallel reduction it
+    compiled in 1.02 s instead of 0.61-0.69 s, and the caller lists the particles from
+    ``count`` anyway."""
     for i in prange(x.shape[0]):
-        total += reach_of(i, x, lower, upper, h, count)
-    return total
+        reach_of(i, x, lower, upper, h, count)
 
 
 @njit(cache=True, inline="always")

@@ -65,6 +65,7 @@ from ..array_ops import (
     add_scaled,
     add_scaled_values,
     any_positive,
+    nonnegative_mean,
     positive_mean,
     scale,
     scaled_sum,
@@ -131,14 +132,14 @@ class DFSPHSettings:
 @njit(cache=True, fastmath=True, inline="always")
 def kappa_step_of(
     i, v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest, alpha,
-    kappa_total, kappa_step
+    kappa_total, kappa_step, error
 ):  # fmt: skip
     """One pass of a solver iteration for particle i: its source (the predicted compression
     rho*/rho0 - 1 = rho/rho0 - 1 + dt D(rho/rho0)/Dt for the density solver, the compression
     rate D(rho/rho0)/Dt for the divergence solver, zero for a particle with fewer than
-    ``fewest`` neighbours), whose positive part it returns, and the change kappa_step of a
-    relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2 (or / dt),
-    kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
+    ``fewest`` neighbours), whose positive part goes to error[i], and the change kappa_step
+    of a relaxed, projected Jacobi iteration kappa += RELAXATION source alpha / dt^2 (or /
+    dt), kept >= 0 so that a free surface never pulls. kappa_total is left as it is."""
     scale = 1.0 / (dt * dt) if density else 1.0 / dt
     rate = divergence_at(i, v, x, nbr, count, mat, pair_grad, wall_grad)
     if density:
@@ -147,23 +148,23 @@ def kappa_step_of(
         source = rate if count[i] >= fewest else 0.0
     new = max(kappa_total[i] + RELAXATION * source * alpha[i] * scale, 0.0)
     kappa_step[i] = new - kappa_total[i]
-    return max(source, 0.0)
+    error[i] = max(source, 0.0)
 
 
-@two_targets(kappa_step_of, total="float64")
+@two_targets(kappa_step_of)
 @njit(cache=True, parallel=True, fastmath=True)
-def error_and_kappa_step(
+def kappa_steps(
     v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest, alpha,
-    kappa_total, kappa_step
+    kappa_total, kappa_step, error
 ):  # fmt: skip
-    """:func:`kappa_step_of` every particle; returns the sum of the sources' positive parts."""
-    error = 0.0
+    """:func:`kappa_step_of` every particle. The caller averages ``error``: returned as a
+    parallel sum it compiled in 2.06-2.16 s instead of 1.71 s (manual section 8, "Start to
+    first step")."""
     for i in prange(v.shape[0]):
-        error += kappa_step_of(
+        kappa_step_of(
             i, v, x, nbr, count, mat, pair_grad, wall_grad, rho_ratio, dt, density, fewest,
-            alpha, kappa_total, kappa_step
+            alpha, kappa_total, kappa_step, error
         )  # fmt: skip
-    return error
 
 
 class DFSPH(IncompressibleSolver):
@@ -287,12 +288,14 @@ class DFSPH(IncompressibleSolver):
         if s.linear_solver == "mprgp":
             return self._solve_mprgp(v, dt, kappa_total, density, fewest, tolerance)
         step = self.buffer("kappa_step", (n,), np.float32)
+        sources = self.buffer("sources", (n,))
         iterations = 0
         while True:
-            total = error_and_kappa_step(
-                v, *args, self.rho_ratio, dt, density, fewest, self.alpha, kappa_total, step
-            )
-            error = total / n if density else total / n * dt  # as a density error per step
+            kappa_steps(
+                v, *args, self.rho_ratio, dt, density, fewest, self.alpha, kappa_total, step,
+                sources
+            )  # fmt: skip
+            error = nonnegative_mean(sources) * (1.0 if density else dt)  # a density error a step
             if (error <= tolerance and iterations >= MIN_ITERATIONS) or (
                 iterations >= s.max_iterations
             ):

@@ -23,12 +23,3 @@ def density_at(i, x, nbr, count, wall_sum, wall_count, mat):
     if wall_count[i] == 0:
         return mat.mass * fluid
     return mat.mass * fluid + mat.rest_density * wall_sum[i]
-
-
-@njit(cache=True, fastmath=True)
-def summation_density(x, nbr, count, wall_sum, wall_count, mat, rho):
-    """rho_i of every fluid particle. One thread: the solvers call it once, at the start of
-    a run (their steps have loops of their own), where two threads would cost the first run's
-    compilation 0.5 s more than they save (manual section 8, "Start to first step")."""
-    for i in range(x.shape[0]):
-        rho[i] = density_at(i, x, nbr, count, wall_sum, wall_count, mat)

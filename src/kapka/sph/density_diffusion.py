@@ -85,8 +85,9 @@ def fluid_share_of(i, x, nbr, count, wall_sum, wall_count, mat, fluid):
 @two_targets(fluid_share_of)
 @njit(cache=True, fastmath=True)
 def fluid_shares(x, nbr, count, wall_sum, wall_count, mat, fluid):
-    """:func:`fluid_share_of` every fluid particle. One thread on the CPU: once a run
-    (kapka.sph.density.summation_density: why)."""
+    """:func:`fluid_share_of` every fluid particle. One thread on the CPU: it runs once, at
+    the start of a run, where two threads would cost the first run's compilation about 0.5 s
+    more than they save (manual section 8, "Start to first step")."""
     for i in range(x.shape[0]):
         fluid_share_of(i, x, nbr, count, wall_sum, wall_count, mat, fluid)
 

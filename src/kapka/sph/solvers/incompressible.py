@@ -10,7 +10,6 @@ import math
 import numpy as np
 
 from ..array_ops import scaled
-from ..density import summation_density
 from ..hydrostatic import hydrostatic_pressure
 from ..material import Material
 from ..targets import empty, on_device, zeros
@@ -64,12 +63,12 @@ class IncompressibleSolver(Solver):
         return cause
 
     def initial_density(self, mat: Material) -> None:
-        """Summation densities, and the hydrostatic pressure of the fluid resting on a solid
-        (kapka.sph.hydrostatic), from which the first pressure solve starts."""
+        """Summation densities (by the step's own pass, :meth:`prepare`: a loop of their own
+        cost the first run 0.3 s of compilation), and the hydrostatic pressure of the
+        fluid resting on a solid (kapka.sph.hydrostatic), from which the first pressure solve
+        starts."""
         sim = self.sim
-        wall_sum = self.buffer("wall_sum", (sim.particle_count,))
-        sim.boundary.volume_sums(sim.x, wall_sum)
-        summation_density(sim.x, sim.nbr, sim.count, wall_sum, sim.boundary.count, mat, sim.rho)
+        self.prepare()
         gravity = np.where(sim.period > 0, 0.0, sim.gravity_at(sim.time))  # no head along them
         sim.p[:] = hydrostatic_pressure(
             sim.scene,

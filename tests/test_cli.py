@@ -155,6 +155,38 @@ def test_bench_measures_every_registered_solver():
     assert "s per simulated second" in run.stdout and "(0 steps" not in run.stdout
 
 
+def test_the_start_time_runs_the_solver_it_names():
+    """The cold and warm start of `kapka bench` are measured per solver: the child process
+    steps the cube under the solver it is given (here from the installation's cache), and a
+    solver it does not know fails the measurement instead of timing another."""
+    from kapka.bench import start_time
+
+    assert 0.0 < start_time(None, "iisph") < 300.0
+    with pytest.raises(subprocess.CalledProcessError) as failed:
+        start_time(None, "nosuch")
+    assert b"nosuch" in failed.value.stderr
+
+
+def test_the_start_times_are_printed_and_kept_as_raw_records(tmp_path, monkeypatch, capsys):
+    """Every solver's cold and warm start goes to the output and, traceable, to the records
+    file that the comparison appends to (here with the timings replaced)."""
+    from kapka import bench
+    from kapka.sph.solvers import SOLVERS
+
+    times = {name: (10.0 + k, 1.0 + k / 10) for k, name in enumerate(SOLVERS)}
+    monkeypatch.setattr(bench, "start_times", lambda solvers: times)
+    records = tmp_path / "records.jsonl"
+    bench.run_benchmark([], 1, seconds=0, baseline_seconds=0, records=records)
+    rows = [json.loads(line) for line in records.read_text().splitlines()]
+    assert [(r["configuration"]["simulation.solver"], r["cold_s"], r["warm_s"]) for r in rows] == [
+        (name, cold, warm) for name, (cold, warm) in times.items()
+    ]
+    assert all(r["measure"] == "start to first step" and r["recorded"] for r in rows)
+    out = capsys.readouterr().out
+    for name, (cold, warm) in times.items():
+        assert f"{name.upper():<6}cold {cold:5.1f} s, warm {warm:5.2f} s" in out
+
+
 def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp_path):
     from kapka import bench_splishsplash
 

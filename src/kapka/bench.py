@@ -144,16 +144,53 @@ def _child_main(kind: str, *args) -> None:
     print(json.dumps(getattr(namespace, name)(*args)), flush=True)
 
 
-def start_time(cache_dir: str) -> float:
-    """Seconds from launching Python to the end of the first step of the cube scene."""
+def start_time(cache_dir: str | None, solver: str = "wcsph") -> float:
+    """Seconds from launching Python to the end of the first step of the cube scene under
+    ``solver``, with Numba's cache in ``cache_dir`` (an empty one: a first-ever run; None: the
+    installation's own cache)."""
     code = (
-        "import kapka; sim = kapka.Simulation(kapka.load_scene('cube')); "
+        "import kapka; sim = kapka.Simulation(kapka.load_scene('cube', "
+        f"{{'simulation.solver': {solver!r}}})); assert sim.solver.name == {solver!r}; "
         "sim.compute_initial_density(); sim.step(); print('first step done', flush=True)"
     )
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    env = dict(os.environ) if cache_dir is None else dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, env=env)
     return time.perf_counter() - t0
+
+
+def start_times(solvers) -> dict[str, tuple[float, float]]:
+    """(cold, warm) :func:`start_time` of each solver: its first-ever run, in an empty cache of
+    its own (what a user's first run of that solver compiles), then a second run from that
+    cache."""
+    times = {}
+    for solver in solvers:
+        with tempfile.TemporaryDirectory() as cache:
+            times[solver] = start_time(cache, solver), start_time(cache, solver)
+    return times
+
+
+def record_start_times(times: dict[str, tuple[float, float]], records: Path) -> None:
+    """Append one raw record per solver of :func:`start_times` to the JSON-lines ``records``
+    (the comparison's file), so that a quoted start time can be traced to its run."""
+    import numba
+
+    from . import __version__
+    from .bench_splishsplash import append_records
+
+    rows = [
+        {
+            "code": f"kapka {__version__} {solver.upper()}",
+            "measure": "start to first step",
+            "configuration": {"scene": "cube", "simulation.solver": solver},
+            "cold_s": cold,
+            "warm_s": warm,
+            "numba": numba.__version__,
+            "threads": numba.config.NUMBA_NUM_THREADS,
+        }
+        for solver, (cold, warm) in times.items()
+    ]
+    append_records(records, rows)
 
 
 def run_gpu_benchmark(sizes: list[int], steps: int) -> list[dict]:
@@ -217,10 +254,14 @@ def run_benchmark(
         f"{numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads"
     )
     if compile_timing:
-        with tempfile.TemporaryDirectory() as cache:
-            cold = start_time(cache)
-            warm = start_time(cache)
-        print(f"start to first step: cold (compiling) {cold:.1f} s, warm (cached) {warm:.2f} s")
+        print(
+            "start to first step of `cube`, cold (compiling, an empty cache) and warm (cached); "
+            f"raw records: {records}"
+        )
+        times = start_times(SOLVERS)
+        for solver, (cold, warm) in times.items():
+            print(f"  {solver.upper():<6}cold {cold:5.1f} s, warm {warm:5.2f} s")
+        record_start_times(times, records)
     rows = []
     for n in sizes:
         row = {"target": n}

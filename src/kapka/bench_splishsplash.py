@@ -281,12 +281,18 @@ def run_comparison(sizes: list[int], duration: float, records: Path, child) -> l
                     f"  {solver.upper()} kapka / SPlisHSPlasH ({row['boundary']}) wall time: "
                     f"{_ratio(with_setup)} with set-up, {_ratio(without)} without"
                 )
-            with open(records, "a") as out:
-                for row in runs:
-                    stamp = time.strftime("%Y-%m-%d %H:%M")
-                    out.write(json.dumps({**row, "recorded": stamp}) + "\n")
+            append_records(records, runs)
             rows += runs
     return rows
+
+
+def append_records(records: Path, rows) -> None:
+    """Append each row, stamped with the time of the run, to the JSON-lines file ``records``
+    (the benchmark's raw records, ``kapka bench --records``)."""
+    stamp = time.strftime("%Y-%m-%d %H:%M")
+    with open(records, "a") as out:
+        for row in rows:
+            out.write(json.dumps({**row, "recorded": stamp}) + "\n")
 
 
 def _ratio(value: float) -> str:

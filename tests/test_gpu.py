@@ -325,6 +325,7 @@ def test_every_kernel_compiles_for_an_h100():
         "pair_force_of",
         "energy_of",
         "acceleration_of",
+        "pair_row_of",
         "density_and_pressure_of",
         "fluid_share_of",
         "density_rate_of",

@@ -45,19 +45,23 @@ def test_fluid_rests_in_a_mesh_cylinder_at_the_hydrostatic_pressure():
 
 
 def test_poured_water_does_not_get_through_a_mesh_ramp():
+    """The 2 m/s jet presses particles into the wall's first layer: a few of its 3,737 reach
+    more than one spacing into the ramp in some frame (1-5, median 3, in 20 runs of each of
+    two versions with the viscosity changed by up to 2 parts in a thousand: the count is
+    chaotic), none 1.5 spacings (six runs)."""
     scene = kapka.load_scene("ramp", {"simulation.duration": 1.0})
     ramp = placed(scene.obstacles[0], closed=True)
-    worst = []
+    worst, deepest = [], []
 
     def on_frame(frame, sim):
-        deep = inside(ramp, frame.position) & ~near_surface(ramp, frame.position, scene.spacing)
-        worst.append(int(deep.sum()))
+        into = inside(ramp, frame.position)
+        worst.append(int((into & ~near_surface(ramp, frame.position, scene.spacing)).sum()))
+        deepest.append(int((into & ~near_surface(ramp, frame.position, 1.5 * scene.spacing)).sum()))
 
     stats = kapka.simulate(scene, on_frame=on_frame)
     assert stats.status == "completed" and stats.particles_lost == 0
     assert stats.particles_in > 2000 and stats.particles_out > 500  # it ran down and off
-    # the 2 m/s jet presses particles into the wall's first layer, none further
-    assert max(worst) <= 2
+    assert max(deepest) == 0 and max(worst) <= 8, f"{max(worst)} deep, {max(deepest)} deeper"
 
 
 def test_a_mesh_block_fills_the_mesh_with_fluid():

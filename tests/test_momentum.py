@@ -6,7 +6,7 @@ import pytest
 from helpers import compressed_blob
 
 import kapka
-from kapka.sph.forces import accelerations
+from kapka.sph.forces import ROW, accelerations, pair_rows
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.wcsph import density_and_pressure
 from kapka.sph.surface_tension import SURFACE_TENSIONS
@@ -33,8 +33,9 @@ def test_pair_forces_sum_to_zero(dimension, model):
     st = (sim.nbr, sim.count, mat, sim.tension, work, tension)
     sim.tension_model.accelerations(sim.x, sim.rho, *st)
     assert sim.tension > 0 and np.abs(tension).max() > 0
-    args = (sim.nbr, sim.count, mat, True, wall, far, tension, sim.a)
-    accelerations(sim.x, sim.v, sim.rho, sim.p, *args)
+    rows = np.empty((sim.particle_count, ROW), np.float32)
+    pair_rows(sim.x, sim.v, sim.rho, sim.p, True, rows)
+    accelerations(rows, sim.nbr, sim.count, mat, wall, far, tension, sim.a)
     total = np.abs(sim.a.astype(np.float64).sum(axis=0))
     scale = np.abs(sim.a.astype(np.float64)).sum(axis=0).max()
     assert scale > 0

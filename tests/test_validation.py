@@ -9,21 +9,11 @@ from kapka.sph.solvers.incompressible import IncompressibleSolver
 from kapka.validate import caliper_ratio, front_convergence, reference_table
 
 
-@pytest.mark.slow
-def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
-    """2D column at rest: time-averaged pressure per particle layer against rho0 g (H - y).
-
-    WCSPH keeps a small acoustic oscillation of the column, so pressures are averaged over the
-    last second (12 periods of 4 H / c). H is the settled free surface: the linear EOS
-    compresses the column by rho0 g H / (2 k) on average. Tolerance: 5% of the local pressure
-    for every layer deeper than one kernel radius plus a layer, and 5% of rho0 g H for every
-    layer below the top two (where the pressure itself tends to zero).
-    """
-    scene = kapka.load_scene("hydrostatic")
-    sim = kapka.Simulation(scene)
-    rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
+def resting_layers(viscosity: float) -> tuple[np.ndarray, np.ndarray]:
+    """The scene ``hydrostatic`` under WCSPH at ``viscosity``: each particle layer's pressure
+    and height averaged over the last simulated second, top layer first."""
+    scene = kapka.load_scene("hydrostatic", {"fluid.viscosity": viscosity})
     width = scene.blocks[0].max[0] - scene.blocks[0].min[0]
-    fill = scene.blocks[0].max[1]
     average_from = scene.simulation.duration - 1.0
     sums = {"p": 0.0, "y": 0.0, "n": 0}
     inside = []
@@ -36,16 +26,36 @@ def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
             sums["y"] = sums["y"] + y
             sums["n"] += 1
 
-    stats = sim.run(on_frame)
+    stats = kapka.Simulation(scene).run(on_frame)
     assert stats.particles_lost == 0 and all(inside)  # nothing leaks through a wall
     p, y = sums["p"] / sums["n"], sums["y"] / sums["n"]
-    columns = round(width / scene.spacing)
-    layers = np.argsort(-y).reshape(-1, columns)  # top layer first
+    layers = np.argsort(-y).reshape(-1, round(width / scene.spacing))
+    return np.array([p[i].mean() for i in layers]), np.array([y[i].mean() for i in layers])
+
+
+@pytest.mark.slow
+def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
+    """2D column at rest: time-averaged pressure per particle layer against rho0 g (H - y).
+
+    WCSPH keeps a small acoustic oscillation of the column, so pressures are averaged over the
+    last second (12 periods of 4 H / c). H is the settled free surface: the linear EOS
+    compresses the column by rho0 g H / (2 k) on average. The layers near the floor are
+    chaotic: one run's worst layer reads 2.6-5.1% off (16 runs with the viscosity changed by
+    up to 8 parts in ten thousand), so the pressures are averaged over three such runs too
+    (3.1-4.4% in six ensembles, 2026-12-25). Tolerance: 5% of the local pressure for every
+    layer deeper than one kernel radius plus a layer, and 5% of rho0 g H for every layer
+    below the top two (where the pressure itself tends to zero).
+    """
+    scene = kapka.load_scene("hydrostatic")
+    rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
+    runs = [resting_layers(scene.fluid.viscosity * (1 + n * 1e-4)) for n in range(3)]
+    p, y = np.mean([run[0] for run in runs], axis=0), runs[0][1]
+    fill = scene.blocks[0].max[1]
     surface = fill * (1 - rho0 * g * fill / (2 * k))
     scale = rho0 * g * surface
-    for index, layer in enumerate(layers[2:], start=2):
-        exact = rho0 * g * (surface - y[layer].mean())
-        error = p[layer].mean() - exact
+    for index in range(2, len(p)):
+        exact = rho0 * g * (surface - y[index])
+        error = p[index] - exact
         assert abs(error) < 0.05 * scale, f"layer {index}: {error:.1f} Pa off {exact:.1f} Pa"
         if index >= 3:
             assert abs(error) < 0.05 * exact, f"layer {index}: {100 * error / exact:.1f}% off"

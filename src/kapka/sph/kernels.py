@@ -20,6 +20,7 @@ clear ``__pycache__`` after switching the kernel.
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -46,17 +47,24 @@ def cubic_w(r, inv_h, sigma):
     return 0.0
 
 
+# The gradient's constants are float32 (exact, but for the 1e-12 guard) so that it computes in
+# the precision of its arguments: float32 in the accelerations' pair loop (kapka.sph.forces),
+# float64 wherever an argument is.
+_ZERO, _HALF, _ONE, _TWO, _THREE, _SIX = (np.float32(c) for c in (0, 0.5, 1, 2, 3, 6))
+_AT_ZERO = np.float32(1e-12)
+
+
 @njit(cache=True, fastmath=True)
 def cubic_grad_factor(r, inv_h, sigma):
     """Scalar g with grad W(r_vec) = g * r_vec, for |r_vec| = r (zero at r = 0 and r >= h)."""
     q = r * inv_h
-    if r <= 1e-12 or q > 1.0:
-        return 0.0
-    if q <= 0.5:
-        dwdq = 6.0 * q * (3.0 * q - 2.0)
+    if r <= _AT_ZERO or q > _ONE:
+        return _ZERO
+    if q <= _HALF:
+        dwdq = _SIX * q * (_THREE * q - _TWO)
     else:
-        t = 1.0 - q
-        dwdq = -6.0 * t * t
+        t = _ONE - q
+        dwdq = -_SIX * t * t
     return sigma * dwdq * inv_h / r
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..array_ops import zero_values
 from ..fields import Field
-from ..forces import accelerations
+from ..forces import ROW, accelerations, pair_rows
 from ..material import Material
 from ..targets import empty
 
@@ -121,20 +121,9 @@ class Solver:
             work = self.buffer("tension_work", tension.shape)
             args = (sim.nbr, sim.count, mat, sim.tension, work, tension)
             sim.tension_model.accelerations(sim.x, sim.rho, *args)
-        accelerations(
-            sim.x,
-            sim.v,
-            sim.rho,
-            sim.p,
-            sim.nbr,
-            sim.count,
-            mat,
-            with_pressure,
-            wall,
-            sim.boundary.count,
-            tension,
-            sim.a,
-        )
+        rows = self.buffer("pair_rows", (sim.particle_count, ROW), np.float32)
+        pair_rows(sim.x, sim.v, sim.rho, sim.p, with_pressure, rows)
+        accelerations(rows, sim.nbr, sim.count, mat, wall, sim.boundary.count, tension, sim.a)
 
     def buffer(self, name: str, shape: tuple[int, ...], dtype=np.float64) -> np.ndarray:
         """A scratch array reused between steps (new when the particle count changes)."""

@@ -10,7 +10,8 @@ With support radius h and q = |r| / h:
 
 The gradient is grad W = s_d r / (|r| h) * dW/dq, written here as a scalar factor times r so
 that a caller multiplies it by the pair's difference vector without dividing by |r| itself.
-Scalars are float64 inside the kernels; particle arrays are float32.
+W computes in float64; the gradient in the precision of its arguments (float32 in the
+accelerations' pair loop); particle arrays are float32.
 
 The kernel every SPH sum of kapka uses is chosen once, at the end of this module
 (``kernel_w``, ``kernel_grad_factor``, ``kernel_constant``); the other modules import those

@@ -127,10 +127,11 @@ def test_hydrostatic_pressure_converges_with_resolution_over_boundary_particles(
 def test_hydrostatic_pressure_over_the_density_map_stays_bounded_with_resolution():
     """The same study over the density map does not converge (issue 11): 20 layers read
     0.54% mean, 3.0% largest, run after run; 40 layers are chaotic, ten runs with the
-    viscosity changed by 0 to 9 parts in a million giving 0.38-0.76% mean (median 0.53%) and
-    1.9-7.3% largest, before and after the accelerations went to float32 (2026-12-25), near
-    the floor alternate layers reading off. Asserted: the 20 layers within 4% and the 40
-    within 1% mean and 10% largest, so a break of the walls or the solve still shows."""
+    viscosity raised by 0 to 9e-6 m^2/s (0.09%) giving 0.41-0.76% mean (median 0.51%) and
+    2.0-7.3% largest, and 0.38-0.66% (0.53%) and 1.9-5.9% after the accelerations went to
+    float32 (2026-12-25), near the floor alternate layers reading off. Asserted: the 20
+    layers within 4% and the 40 within 1% mean and 10% largest, so a break of the walls or
+    the solve still shows."""
     coarse = layer_errors("iisph", 0.01, 1e-4, "koschier2017")
     fine = layer_errors("iisph", 0.005, 1e-4, "koschier2017")
     assert coarse.max() < 0.04, f"{100 * coarse.max():.2f}%"

@@ -41,7 +41,7 @@ def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
     last second (12 periods of 4 H / c). H is the settled free surface: the linear EOS
     compresses the column by rho0 g H / (2 k) on average. The layers near the floor are
     chaotic: one run's worst layer reads 2.6-5.1% off (16 runs with the viscosity changed by
-    up to 8 parts in ten thousand), so the pressures are averaged over three such runs too
+    up to 7 parts in ten thousand), so the pressures are averaged over three such runs too
     (3.1-4.4% in six ensembles, 2026-12-25). Tolerance: 5% of the local pressure for every
     layer deeper than one kernel radius plus a layer, and 5% of rho0 g H for every layer
     below the top two (where the pressure itself tends to zero).
@@ -49,7 +49,7 @@ def test_hydrostatic_column_pressure_grows_as_rho0_g_depth():
     scene = kapka.load_scene("hydrostatic")
     rho0, g, k = scene.fluid.rest_density, scene.gravity, scene.fluid.stiffness
     runs = [resting_layers(scene.fluid.viscosity * (1 + n * 1e-4)) for n in range(3)]
-    p, y = np.mean([run[0] for run in runs], axis=0), runs[0][1]
+    p, y = np.mean(runs, axis=0)  # each layer's pressure and height over the three runs
     fill = scene.blocks[0].max[1]
     surface = fill * (1 - rho0 * g * fill / (2 * k))
     scale = rho0 * g * surface

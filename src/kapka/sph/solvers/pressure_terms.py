@@ -29,10 +29,11 @@ cache after the sort. On the built-in dam_break at 98k particles in its flow (2 
 of 30) the divergence sum took 5.6 ms so against 9.4 ms recomputing the kernel, the kappa push
 3.9 against 7.1 ms; the DFSPH pressure solve of SPlisHSPlasH's 100k dam break took 7.8 s
 instead of 16.5 s. The factors are float64, 8 bytes a listed pair, as the kernel computes them:
-stored in float32 (4.7 and 3.6 ms) they moved the resting columns of tests/test_dfsph.py and
-tests/test_iisph.py by round-off past their limits (issue 11: those columns are that
-sensitive). Storing the whole gradient (three floats a pair) had been slower than recomputing
-it (6.1 against 4.8 ms on SPlisHSPlasH's 100k dam break).
+stored in float32 they were faster in one measurement (4.7 and 3.6 ms) and not in a later one
+(3.18 against 3.20 ms at 91k in the flow), and the resting columns they seemed to move past
+their limits are chaotic within that much (manual section 8, the hydrostatic paragraph).
+Storing the whole gradient (three floats a pair) had been slower than recomputing it (6.1
+against 4.8 ms on SPlisHSPlasH's 100k dam break).
 """
 
 import math

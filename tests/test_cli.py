@@ -197,19 +197,20 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
     run = kapka_cli("bench", *args, "--baseline-seconds", "0.02", "--records", str(records))
     assert run.returncode == 0, run.stderr
     rows = [json.loads(line) for line in records.read_text().splitlines()]
+    # the baselines first: kapka takes the particles SPlisHSPlasH sampled
     assert [(r["code"].split()[-1], r["boundary"]) for r in rows] == [
-        ("DFSPH", "density map"),
         ("DFSPH", "volume maps"),
         ("DFSPH", "Akinci"),
-        ("WCSPH", "density map"),
+        ("DFSPH", "density map"),
         ("WCSPH", "volume maps"),
+        ("WCSPH", "density map"),
     ]
     for row in rows:
         assert row["steps"] >= 4 and row["simulated_s"] > 0
         assert 0 < row["dt_min"] <= row["dt_max"] and row["largest_speed"] < 5.0
         assert row["configuration"]  # what ran, to trace and rerun it
-    assert rows[0]["particles"] == rows[1]["particles"]  # kapka moves the same water
-    assert rows[3]["particles"] == rows[4]["particles"]
+    assert rows[2]["particles"] == rows[0]["particles"]  # kapka moves the same water
+    assert rows[4]["particles"] == rows[3]["particles"]
     assert run.stdout.count("sanity:") == 5
 
 
@@ -217,7 +218,8 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
     ("args", "fragment"),
     [
         (["--particles", "0"], "--particles must be at least 100"),
-        (["--steps", "0"], "--steps at least 1"),
+        (["--steps", "0"], "--steps and --repeats at least 1"),
+        (["--repeats", "0"], "--steps and --repeats at least 1"),
         (["--seconds", "-1"], "--seconds, --baseline-seconds and --settle must be"),
         (["--settle", "-0.1"], "--seconds, --baseline-seconds and --settle must be"),
         (["--records", "/no/such/folder/records.jsonl"], "cannot write"),
@@ -225,6 +227,43 @@ def test_bench_compares_with_splishsplash_on_its_own_scene_and_keeps_records(tmp
 )
 def test_bad_bench_options_are_one_line_errors(args, fragment):
     assert_one_line_error(kapka_cli("bench", "--no-compile-timing", *args), fragment)
+
+
+def test_bench_repeats_each_code_in_turn_and_compares_their_medians(tmp_path, capsys):
+    """With repeats the comparison runs the baselines and kapka in turn, the other way round
+    every other round, records every run with its round and prints the ratio of the medians."""
+    from kapka import bench_splishsplash
+
+    dfsph_walls = [4.0, 10.0, 1.0, 3.0, 5.0, 9.0, 20.0, 2.0, 7.0]  # s, in the order they run
+    calls, walls = [], iter(dfsph_walls + [6.0, 1.0, 2.0, 6.0, 6.0, 3.0])
+
+    def child(kind, n, duration, *rest):
+        is_kapka = kind.endswith("measure_kapka")
+        calls.append("kapka" if is_kapka else rest[0])
+        return bench_splishsplash._record(
+            code="kapka DFSPH" if is_kapka else "SPlisHSPlasH DFSPH",
+            boundary="density map" if is_kapka else rest[0],
+            configuration={},
+            particles=1000,
+            simulated=1.0,
+            run_wall=next(walls),
+            setup=0.0,
+            dts=[0.01] * 10,
+            iterations=[2] * 10,
+            speed=1.0,
+            errors=[1e-4] * 10,
+        )
+
+    records = tmp_path / "r.jsonl"
+    rows = bench_splishsplash.run_comparison([1000], 1.0, records, child, repeats=3)
+    dfsph = calls[:9]
+    boundaries = list(bench_splishsplash.BOUNDARIES)
+    assert dfsph == [*boundaries, "kapka", "kapka", *boundaries[::-1], *boundaries, "kapka"]
+    assert [r["round"] for r in rows[:9]] == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+    assert len(records.read_text().splitlines()) == len(rows) == 15
+    out = capsys.readouterr().out
+    # kapka's DFSPH runs took 1, 3 and 7 s (median 3); volume maps 4, 9 and 20 (median 9)
+    assert "(volume maps) wall time, medians of 3: 0.33x (kapka faster)" in out
 
 
 def test_bench_runs_kapka_alone_above_the_baseline_limit(tmp_path, monkeypatch, capsys):

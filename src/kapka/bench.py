@@ -233,6 +233,7 @@ def run_benchmark(
     baseline_seconds: float = 0.3,
     records: Path = Path("bench-records.jsonl"),
     settle: float = 0.2,
+    repeats: int = 1,
 ) -> list[dict]:
     """Measure and print; returns the rows."""
     import numba
@@ -294,5 +295,5 @@ def run_benchmark(
     if not bench_splishsplash.available():
         print("\n(pysplishsplash is not installed, pip install -e '.[bench]': no comparison)")
         return rows
-    bench_splishsplash.run_comparison(sizes, baseline_seconds, records, _child)
+    bench_splishsplash.run_comparison(sizes, baseline_seconds, records, _child, repeats)
     return rows

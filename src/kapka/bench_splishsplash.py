@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import platform
+import statistics
 import time
 from importlib import metadata
 from pathlib import Path
@@ -30,6 +31,7 @@ BASELINE_LIMIT = 300_000  # particles; above, kapka runs alone
 # WCSPH scene, at the stiffness k >= rho0 (10 sqrt(2 g H))^2 that kapka asks for this 1 m
 # column, so that both reach about 1% average density error
 WCSPH_STIFFNESS = 2.0e6
+HERE = "bench_splishsplash"  # this module, as the benchmark's child processes name it
 
 
 def radius_for(particles: int) -> float:
@@ -245,12 +247,20 @@ def figures(row: dict) -> str:
     )
 
 
-def run_comparison(sizes: list[int], duration: float, records: Path, child) -> list[dict]:
-    """Print the comparison at every size and append every run's record to ``records``."""
+def run_comparison(
+    sizes: list[int], duration: float, records: Path, child, repeats: int = 1
+) -> list[dict]:
+    """Print the comparison at every size and append every run's record to ``records``.
+
+    Each code runs ``repeats`` times, kapka and the baselines in turn (in the opposite order
+    every other round, so that a drift of the machine's speed through the runs falls on both
+    alike), and the ratios are those of the medians: on this shared machine one run of the
+    same case moved between 48 and 78 s per simulated second."""
     print(
         f"\nSPlisHSPlasH's own dam break ({SCENE}: 1 m^3 block in a 4 x 3 x 1.5 m box): DFSPH "
         f"at 0.05% average density error and WCSPH at k = {WCSPH_STIFFNESS:g} Pa, the first "
-        f"{duration:g} s; raw records: {records}"
+        f"{duration:g} s, {repeats} run{'s' if repeats > 1 else ''} of each code; raw records: "
+        f"{records}"
     )
     rows = []
     for n in sizes:
@@ -262,28 +272,59 @@ def run_comparison(sizes: list[int], duration: float, records: Path, child) -> l
                 "particle-steps/s a simulated second takes it hours): kapka alone, on its lattice"
             )
         for solver, boundaries in (("dfsph", tuple(BOUNDARIES)), ("wcsph", ("volume maps",))):
-            baselines = [
-                child("bench_splishsplash:measure_splishsplash", n, duration, boundary, solver)
-                for boundary in (() if alone else boundaries)
-            ]
-            per_axis = round(baselines[0]["particles"] ** (1 / 3)) if baselines else None
-            kapka = child("bench_splishsplash:measure_kapka", n, duration, solver, per_axis)
-            runs = [kapka] + baselines
+            runs = _rounds(child, n, duration, solver, () if alone else boundaries, repeats)
             for row in runs:
                 row["target"] = n
                 label = f"{row['code']}, {row['boundary']}"
                 print(f"  {label:<38} {row['particles']:>7,} particles  {figures(row)}")
                 print(f"  {'':<38} {sanity(row)}")
-            for row in runs[1:]:
-                with_setup = kapka["wall_per_sim_s_with_setup"] / row["wall_per_sim_s_with_setup"]
-                without = kapka["wall_per_sim_s"] / row["wall_per_sim_s"]
+            medians = _medians(runs)
+            kapka = medians.pop(next(r["code"] for r in runs if r["code"].startswith("kapka")))
+            of = f", medians of {repeats}" if repeats > 1 else ""
+            for boundary, baseline in medians.items():
+                with_setup = kapka[1] / baseline[1]
+                without = kapka[0] / baseline[0]
                 print(
-                    f"  {solver.upper()} kapka / SPlisHSPlasH ({row['boundary']}) wall time: "
+                    f"  {solver.upper()} kapka / SPlisHSPlasH ({boundary}) wall time{of}: "
                     f"{_ratio(with_setup)} with set-up, {_ratio(without)} without"
                 )
             append_records(records, runs)
             rows += runs
     return rows
+
+
+def _rounds(child, n, duration, solver, boundaries, repeats) -> list[dict]:
+    """``repeats`` rounds of the baselines (SPlisHSPlasH with each of ``boundaries``) and
+    kapka with their particles, each run's record numbered by its round."""
+    runs: list[dict] = []
+    per_axis = None
+    for round_ in range(repeats):
+        cases = [("baseline", b) for b in boundaries] + [("kapka", None)]
+        for kind, boundary in cases if round_ % 2 == 0 else cases[::-1]:
+            if kind == "baseline":
+                row = child(f"{HERE}:measure_splishsplash", n, duration, boundary, solver)
+                if per_axis is None:  # the particles SPlisHSPlasH sampled (measure_kapka)
+                    per_axis = round(row["particles"] ** (1 / 3))
+            else:
+                row = child(f"{HERE}:measure_kapka", n, duration, solver, per_axis)
+            runs.append({**row, "round": round_})
+    return runs
+
+
+def _medians(runs: list[dict]) -> dict[str, tuple[float, float]]:
+    """Per code (kapka's by its code, each baseline by its boundary): the medians of its
+    runs' wall time per simulated second, without and with set-up."""
+    groups: dict[str, list[dict]] = {}
+    for row in runs:
+        key = row["code"] if row["code"].startswith("kapka") else row["boundary"]
+        groups.setdefault(key, []).append(row)
+    return {
+        key: (
+            statistics.median(r["wall_per_sim_s"] for r in group),
+            statistics.median(r["wall_per_sim_s_with_setup"] for r in group),
+        )
+        for key, group in groups.items()
+    }
 
 
 def append_records(records: Path, rows) -> None:

@@ -231,6 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="bench-records.jsonl",
         help="JSON-lines file the comparison appends every run's raw record to",
     )
+    bench.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="runs of each code in the comparison, in turn; its ratios are of the medians",
+    )
     return parser
 
 
@@ -863,8 +869,8 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import run_benchmark, run_gpu_benchmark
 
-    if min(args.particles) < 100 or args.steps < 1:
-        raise UserError("--particles must be at least 100 and --steps at least 1")
+    if min(args.particles) < 100 or args.steps < 1 or args.repeats < 1:
+        raise UserError("--particles must be at least 100, --steps and --repeats at least 1")
     if args.device == "cuda":
         _require_gpu()
         run_gpu_benchmark(args.particles, args.steps)
@@ -885,6 +891,7 @@ def cmd_bench(args) -> int:
         baseline_seconds=args.baseline_seconds,
         records=Path(args.records),
         settle=args.settle,
+        repeats=args.repeats,
     )
     return 0
 

@@ -17,15 +17,14 @@ alpha c h / (2 (d + 2)), which vanishes with h.
 import numpy as np
 from numba import njit
 
-from .viscosity import SOFTENING
+from .viscosity import SOFTENING_F32
 
-# float32 constants: the pair term computes in its arguments' precision (kapka.sph.kernels)
-_ZERO, _SOFTENING = np.float32(0.0), np.float32(SOFTENING)
+_ZERO = np.float32(0.0)  # float32: the pair term computes in its arguments' precision
 
 
 @njit(cache=True, fastmath=True, inline="always")
 def monaghan1992_pair(coefficient, v_dot_x, r2, h2, mass_j, inverse_rho_mean, grad_factor):
     """Scalar s with the pair's acceleration a_i += s * x_ij (grad W_ij = grad_factor x_ij),
     ``coefficient`` = alpha c h; a multiplication instead of a branch for separating pairs."""
-    mu = min(v_dot_x, _ZERO) / (r2 + _SOFTENING * h2)
+    mu = min(v_dot_x, _ZERO) / (r2 + SOFTENING_F32 * h2)
     return mass_j * coefficient * mu * inverse_rho_mean * grad_factor

@@ -26,14 +26,15 @@ from numba import njit
 from .kernels import kernel_constant, kernel_grad_factor, kernel_w
 
 SOFTENING = 0.01  # the 0.01 h^2 in the denominator, which keeps close pairs finite
-# float32 constants: the pair term computes in its arguments' precision (kapka.sph.kernels)
-_SOFTENING, _TWO = np.float32(SOFTENING), np.float32(2.0)
+# float32 constants: the pair terms compute in their arguments' precision (kapka.sph.kernels);
+# the artificial viscosity's pair term shares the softening
+SOFTENING_F32, _TWO = np.float32(SOFTENING), np.float32(2.0)
 
 
 @njit(cache=True, fastmath=True, inline="always")
 def morris_pair(r2, h2, volume_j, grad_factor):
     """Scalar s with the pair's contribution lap v_i += s * v_ij (grad W_ij = grad_factor x_ij)."""
-    return _TWO * volume_j * grad_factor * r2 / (r2 + _SOFTENING * h2)
+    return _TWO * volume_j * grad_factor * r2 / (r2 + SOFTENING_F32 * h2)
 
 
 def lattice_normalization(dimension: int, diameter: float, h: float, offsets: int = 20) -> float:

@@ -11,7 +11,9 @@ and prints a sanity line (steps, time-step range, largest speed, average density
 broken start shows. The average density error is measured alike in both codes: the mean
 compression (rho/rho0 - 1, where positive) of the summation densities of each step. Every run's
 raw record (configuration, steps, times, errors) is appended
-to a JSON-lines file so that any figure quoted can be traced and rerun.
+to a JSON-lines file so that any figure quoted can be traced and rerun. With ``repeats``
+(``kapka bench --repeats``) each code runs several times in turn and the printed ratios are
+those of the medians (:func:`run_comparison`).
 """
 
 from __future__ import annotations

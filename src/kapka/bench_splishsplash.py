@@ -274,30 +274,25 @@ def run_comparison(
                 "particle-steps/s a simulated second takes it hours): kapka alone, on its lattice"
             )
         for solver, boundaries in (("dfsph", tuple(BOUNDARIES)), ("wcsph", ("volume maps",))):
-            runs = _rounds(child, n, duration, solver, () if alone else boundaries, repeats)
-            for row in runs:
-                row["target"] = n
-                label = f"{row['code']}, {row['boundary']}"
-                print(f"  {label:<38} {row['particles']:>7,} particles  {figures(row)}")
-                print(f"  {'':<38} {sanity(row)}")
-            medians = _medians(runs)
-            kapka = medians.pop(next(r["code"] for r in runs if r["code"].startswith("kapka")))
+            compared = () if alone else boundaries
+            runs = _rounds(child, n, duration, solver, compared, repeats, records)
+            kapka, baselines = _medians(runs)
             of = f", medians of {repeats}" if repeats > 1 else ""
-            for boundary, baseline in medians.items():
+            for boundary, baseline in baselines.items():
                 with_setup = kapka[1] / baseline[1]
                 without = kapka[0] / baseline[0]
                 print(
                     f"  {solver.upper()} kapka / SPlisHSPlasH ({boundary}) wall time{of}: "
                     f"{_ratio(with_setup)} with set-up, {_ratio(without)} without"
                 )
-            append_records(records, runs)
             rows += runs
     return rows
 
 
-def _rounds(child, n, duration, solver, boundaries, repeats) -> list[dict]:
+def _rounds(child, n, duration, solver, boundaries, repeats, records) -> list[dict]:
     """``repeats`` rounds of the baselines (SPlisHSPlasH with each of ``boundaries``) and
-    kapka with their particles, each run's record numbered by its round."""
+    kapka with their particles; each run printed and its record, numbered by its round,
+    appended to ``records`` as it ends (a failed later run keeps the earlier ones')."""
     runs: list[dict] = []
     per_axis = None
     for round_ in range(repeats):
@@ -309,24 +304,31 @@ def _rounds(child, n, duration, solver, boundaries, repeats) -> list[dict]:
                     per_axis = round(row["particles"] ** (1 / 3))
             else:
                 row = child(f"{HERE}:measure_kapka", n, duration, solver, per_axis)
-            runs.append({**row, "round": round_})
+            row = {**row, "target": n, "round": round_}
+            label = f"{row['code']}, {row['boundary']}"
+            print(f"  {label:<38} {row['particles']:>7,} particles  {figures(row)}")
+            print(f"  {'':<38} {sanity(row)}")
+            append_records(records, [row])
+            runs.append(row)
     return runs
 
 
-def _medians(runs: list[dict]) -> dict[str, tuple[float, float]]:
-    """Per code (kapka's by its code, each baseline by its boundary): the medians of its
-    runs' wall time per simulated second, without and with set-up."""
-    groups: dict[str, list[dict]] = {}
-    for row in runs:
-        key = row["code"] if row["code"].startswith("kapka") else row["boundary"]
-        groups.setdefault(key, []).append(row)
-    return {
-        key: (
+def _medians(runs: list[dict]) -> tuple[tuple[float, float], dict[str, tuple[float, float]]]:
+    """The medians of the runs' wall time per simulated second, without and with set-up:
+    kapka's, and each baseline's by its boundary."""
+
+    def medians(group):
+        return (
             statistics.median(r["wall_per_sim_s"] for r in group),
             statistics.median(r["wall_per_sim_s_with_setup"] for r in group),
         )
-        for key, group in groups.items()
-    }
+
+    baselines: dict[str, list[dict]] = {}
+    for row in runs:
+        if not row["code"].startswith("kapka"):
+            baselines.setdefault(row["boundary"], []).append(row)
+    kapka = [row for row in runs if row["code"].startswith("kapka")]
+    return medians(kapka), {boundary: medians(group) for boundary, group in baselines.items()}
 
 
 def append_records(records: Path, rows) -> None:

@@ -34,7 +34,7 @@ def loops_of_a_step(overrides: dict) -> dict:
         runs = [{"simulation.solver": solver} for solver in ("wcsph", "dfsph", "iisph")]
         runs += [
             {"fluid.surface_tension": 0.07, "fluid.surface_tension_model": model}
-            for model in ("akinci2013", "becker2007")
+            for model in ("akinci2013", "becker2007", "morris2000")
         ]
         runs += [{"walls.method": "akinci2012"}]  # the boundary particles' loops
         runs += [{"wcsph.density_diffusion": 0.1}]  # the continuity equation's loops

@@ -47,7 +47,7 @@ def _cohesion_alone(model, x, rho, nbr, count, mat, strength, a):
         SURFACE_TENSIONS[model].accelerations(x, rho, nbr, count, mat, strength, None, a)
 
 
-@pytest.mark.parametrize("model", list(SURFACE_TENSIONS))
+@pytest.mark.parametrize("model", [name for name, m in SURFACE_TENSIONS.items() if m.PAIRWISE])
 def test_cohesion_force_is_minus_the_gradient_of_its_potential(model):
     overrides = {"fluid.viscosity": 0.0, "fluid.surface_tension_model": model, "gravity": 0.0}
     scene = kapka.load_scene("droplet", overrides)

@@ -12,7 +12,7 @@ from kapka.sph.solvers.wcsph import density_and_pressure
 from kapka.sph.surface_tension import SURFACE_TENSIONS
 
 
-@pytest.mark.parametrize("model", list(SURFACE_TENSIONS))
+@pytest.mark.parametrize("model", [name for name, m in SURFACE_TENSIONS.items() if m.PAIRWISE])
 @pytest.mark.parametrize("dimension", [2, 3])
 def test_pair_forces_sum_to_zero(dimension, model):
     scene = compressed_blob(dimension)

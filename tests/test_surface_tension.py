@@ -1,11 +1,15 @@
 """Surface tension in N/m (kapka.sph.surface_tension): each model's strength makes the energy
-per area of a free surface sigma, measured on periodic slabs of fluid."""
+per area of a free surface sigma, measured on periodic slabs of fluid; the continuum surface
+force pushes a ball with Laplace's pressure."""
+
+import math
 
 import numpy as np
 import pytest
+import trimesh
 
 import kapka
-from kapka.sph.surface_tension import SURFACE_TENSIONS
+from kapka.sph.surface_tension import SURFACE_TENSIONS, morris2000
 
 
 def slab_energy(model, dimension, layers, sigma=0.5, diameter=0.02):
@@ -41,5 +45,54 @@ def test_a_free_surface_costs_sigma_per_area(model, dimension):
     """E(n layers) = n e_bulk + 2 sigma A, so sigma = (2 E(8) - E(16)) / 2 A."""
     thin, area = slab_energy(model, dimension, 8)
     thick, _ = slab_energy(model, dimension, 16)
-    assert thin < 0 and thick < thin  # bound, more so the thicker the slab
+    if SURFACE_TENSIONS[model].PAIRWISE:
+        assert thin < 0 and thick < thin  # bound, more so the thicker the slab
+    else:
+        assert thick == pytest.approx(thin, rel=1e-6)  # an area's energy only
     assert (2 * thin - thick) / (2 * area) == pytest.approx(0.5, rel=1e-4)
+
+
+def ball_forces(tmp_path, radius, jitter, sigma=0.0728, diameter=0.002):
+    """The continuum surface force on a ball of lattice particles (a mesh block), jittered by
+    ``jitter`` diameters: the sum of its inward parts (N), its net force (N) and the ball's
+    volume-equivalent radius (m)."""
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    ball.export(tmp_path / "ball.obj")
+    scene = kapka.load_scene(
+        "droplet",
+        {
+            "fluid.particle_radius": diameter / 2,
+            "fluid.surface_tension": sigma,
+            "fluid.surface_tension_model": "morris2000",
+            "blocks": [{"mesh": str(tmp_path / "ball.obj"), "translate": [0.03, 0.03, 0.03]}],
+        },
+    )
+    sim = kapka.Simulation(scene)
+    rng = np.random.default_rng(2)
+    sim.x += rng.normal(0, jitter * diameter, sim.x.shape).astype(np.float32)
+    sim.find_neighbours()
+    n = sim.particle_count
+    rho = np.full(n, sim.material.rest_density, np.float32)
+    work, a = np.empty((n, 3)), np.empty((n, 3))
+    morris2000.accelerations(sim.x, rho, sim.nbr, sim.count, sim.material, sim.tension, work, a)
+    force = sim.material.mass * a
+    outward = sim.x - sim.x.mean(axis=0)
+    outward /= np.linalg.norm(outward, axis=1)[:, None]
+    equivalent = (3 * n * diameter**3 / (4 * math.pi)) ** (1 / 3)
+    return -(force * outward).sum(), force.sum(axis=0), equivalent
+
+
+@pytest.mark.parametrize("radius", [0.010, 0.016, 0.024])
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_curvature_force_is_laplaces_pressure_on_a_ball(tmp_path, radius, jitter):
+    """Summed over the ball, the inward force is the Laplace jump 2 sigma / R over its area,
+    8 pi sigma R, within 20% for R / D = 5-12 on the lattice and among particles jittered by a
+    tenth of their spacing (measured 0.92, 0.99 and 1.09 on the lattice, 0.91, 1.04 and 1.17
+    jittered: the steps of a lattice's surface and the noise of the normals read as
+    curvature, the more so against a ball's the larger it is); the net force is under 2% of
+    it. A drop that has relaxed from its start lattice rings at Rayleigh's period within 2%
+    at R / D = 8-13 (kapka validate)."""
+    inward, net, equivalent = ball_forces(tmp_path, radius, jitter)
+    laplace = 8 * math.pi * 0.0728 * equivalent
+    assert inward / laplace == pytest.approx(1.0, abs=0.2)
+    assert np.abs(net).max() < 0.02 * inward

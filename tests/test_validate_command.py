@@ -35,6 +35,8 @@ def test_quick_validation_writes_a_report_and_passes(tmp_path, scheduler):
     assert verdicts["Hydrostatic column"].passed
     assert verdicts["2D dam break (Martin & Moyce 1952)"].passed  # front, residual within 10%
     assert verdicts["Poiseuille flow (Morris et al. 1997)"].passed  # profile within 2%
+    # Rayleigh's period within 10%, the amplitude decaying, at D = 2 and 1.5 mm
+    assert verdicts["Droplet oscillation (Rayleigh 1879)"].passed
     energy = verdicts["Energy without viscosity"].table
     assert [row for row in energy if row.startswith("| WCSPH")]
     assert all(row.endswith("| pass |") for row in energy if row.startswith("| WCSPH"))

@@ -6,7 +6,7 @@ import pytest
 import kapka
 from kapka.sph.solvers import SOLVERS
 from kapka.sph.solvers.incompressible import IncompressibleSolver
-from kapka.validate import caliper_ratio, front_convergence, reference_table
+from kapka.validate import first_swing, front_convergence, reference_table
 
 
 def resting_layers(viscosity: float) -> tuple[np.ndarray, np.ndarray]:
@@ -103,6 +103,33 @@ def test_front_convergence_finds_the_order_and_the_limit_of_a_converging_sequenc
     assert found == pytest.approx(limit, rel=1e-3)
     assert front_convergence(fronts[::-1])[2] is None  # coarsening: no limit
     assert front_convergence(fronts[:2])[2] is None  # two resolutions: none either
+
+
+def caliper_ratio(points: np.ndarray, directions: int = 400) -> float:
+    """Largest over smallest width of a point cloud over many directions (1 for a ball,
+    sqrt(3) for a cube: a covariance-based measure cannot tell a cube from a ball)."""
+    k = np.arange(directions) + 0.5
+    polar, azimuth = np.arccos(1 - 2 * k / directions), np.pi * (1 + 5**0.5) * k
+    n = np.stack(
+        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1
+    )
+    projection = points @ n.T
+    widths = projection.max(axis=0) - projection.min(axis=0)
+    return float(widths.max() / widths.min())
+
+
+def test_first_swing_finds_the_period_and_decay_between_frames():
+    """A damped cosine about an offset, sampled at 200 Hz, its extremes between the samples:
+    the period and the amplitude ratio per half period to 0.5%, not to the 10 ms of the
+    frames, and blind to the offset."""
+    period, rate = 0.527, 0.8  # s, 1/s
+    t = np.arange(0.0, 1.2, 0.005) + 0.0013
+    q = 0.1 + np.exp(-rate * t) * np.cos(2 * np.pi * t / period)
+    found, decay = first_swing(t, q)
+    # the extremes of e^(-rate t) cos(omega t) are a period apart, their ratio e^(-rate T / 2)
+    assert found == pytest.approx(period, rel=5e-3)
+    assert decay == pytest.approx(np.exp(-rate * period / 2), rel=5e-3)
+    assert np.isnan(first_swing(t[:40], q[:40])[0])  # no opposite extreme yet
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextvars
 import dataclasses
 import math
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -613,24 +614,6 @@ def poiseuille(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult
 # ----------------------------------------------------------------------------- droplet
 
 
-def caliper_ratio(points: np.ndarray, directions: int = 400, trim: float = 0.0) -> float:
-    """Largest over smallest width of a point cloud over many directions (1 for a ball,
-    sqrt(3) for a cube: a covariance-based measure cannot tell a cube from a ball). With
-    ``trim`` > 0 a width spans the trim to 1 - trim quantiles, blind to a few stray particles."""
-    k = np.arange(directions) + 0.5
-    polar, azimuth = np.arccos(1 - 2 * k / directions), np.pi * (1 + 5**0.5) * k
-    n = np.stack(
-        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1
-    )
-    projection = points @ n.T
-    if trim > 0:
-        low, high = np.quantile(projection, [trim, 1 - trim], axis=0)
-        widths = high - low
-    else:
-        widths = projection.max(axis=0) - projection.min(axis=0)
-    return float(widths.max() / widths.min())
-
-
 def quadrupole(points: np.ndarray) -> float:
     """<z^2> - (<x^2> + <y^2>) / 2 about the centre: the n = 2 deformation along z (0 for a
     ball and for a cube, whose deformation is n = 4 and higher)."""
@@ -638,10 +621,20 @@ def quadrupole(points: np.ndarray) -> float:
     return float((x[:, 2] ** 2).mean() - 0.5 * ((x[:, 0] ** 2).mean() + (x[:, 1] ** 2).mean()))
 
 
+def _vertex(t: np.ndarray, q: np.ndarray, k: int) -> tuple[float, float]:
+    """Time and value of the parabola through the samples k - 1, k, k + 1 at its vertex."""
+    bend = q[k - 1] - 2.0 * q[k] + q[k + 1]
+    shift = 0.5 * (q[k - 1] - q[k + 1]) / bend if bend else 0.0
+    step = 0.5 * (t[k + 1] - t[k - 1])
+    return float(t[k] + shift * step), float(q[k] - 0.25 * (q[k - 1] - q[k + 1]) * shift)
+
+
 def first_swing(t: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     """(period, decay) of an oscillation released from its largest deformation q[0]: the
     period from the first opposite extreme to the next same-signed one (twice their time
-    apart), the decay their ratio of amplitudes (per half period); NaN if there is none."""
+    apart), each extreme the vertex of the parabola through its three samples; the decay per
+    half period the ratio of the swing between those two extremes to the swing from q[0] to
+    the first, whatever value the oscillation is centred on; NaN if there is none."""
     sign = np.sign(q[0])
     turn = [k for k in range(1, len(q) - 1) if sign * q[k] <= sign * q[k - 1]
             and sign * q[k] < sign * q[k + 1] and sign * q[k] < 0]  # fmt: skip
@@ -652,91 +645,121 @@ def first_swing(t: np.ndarray, q: np.ndarray) -> tuple[float, float]:
             and sign * q[k] > sign * q[k + 1]]  # fmt: skip
     if not back:
         return math.nan, math.nan
-    high = back[0]
-    return 2.0 * float(t[high] - t[low]), abs(q[high] / q[low])
+    (t_low, q_low), (t_high, q_high) = _vertex(t, q, low), _vertex(t, q, back[0])
+    return 2.0 * (t_high - t_low), (q_high - q_low) / (q[0] - q_low)
+
+
+DROP_RADIUS = 0.016  # m: the drop's volume-equivalent radius R
+DROP_STRETCH = 1.1  # its start, a spheroid stretched along z by this and shrunk across by its root
+
+
+def spheroid_mesh(path: Path) -> Path:
+    """The drop's start as an OBJ file at ``path``: a spheroid of the volume of a ball of
+    DROP_RADIUS, its axis along z DROP_STRETCH times longer and the others DROP_STRETCH^(1/2)
+    times shorter, Rayleigh's n = 2 shape at an amplitude of about 10%."""
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=DROP_RADIUS)
+    across = DROP_STRETCH**-0.5
+    ball.apply_transform(np.diag([across, across, DROP_STRETCH, 1.0]))
+    ball.export(path)
+    return path
+
+
+def _drop_run(mesh: Path, model: str, diameter: float) -> tuple:
+    """One run of the droplet case from ``mesh`` under the surface tension ``model`` at
+    particle size ``diameter``: its scene, statistics, frame times, quadrupole moments and ""
+    or why it became unstable."""
+    scene = load_scene(
+        "droplet",
+        {
+            "fluid.particle_radius": diameter / 2,
+            "fluid.surface_tension_model": model,
+            "blocks": [{"mesh": str(mesh), "translate": [0.03, 0.03, 0.03]}],
+            "simulation.duration": 1.2,
+            "simulation.output_rate": 200.0,
+        },
+    )
+    times, moments = [], []
+
+    def on_frame(frame, sim):
+        times.append(frame.time)
+        moments.append(quadrupole(frame.position))
+
+    stats, _, failure = _run(scene, on_frame)
+    return scene, stats, np.array(times), np.array(moments), failure
 
 
 def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """A block of water 2.4 x 2.4 x 3.0 cm without gravity pulls itself round and oscillates
-    about a ball in Rayleigh's (1879) n = 2 mode, omega^2 = 8 sigma / (rho R^3), its amplitude
-    decaying. Measured from the quadrupole moment of the particles (:func:`quadrupole`),
-    which the higher modes of a block's corners do not enter, at two resolutions. Pass: the
-    block ends round (trimmed caliper ratio below 1.1), and the period within 10% of
-    Rayleigh's with a decaying amplitude."""
+    """A drop of water, R = 1.6 cm, without gravity, released as a spheroid 10% longer along
+    z, oscillates about a ball in Rayleigh's (1879) n = 2 mode, omega^2 = 8 sigma / (rho R^3),
+    its amplitude decaying. Measured from the quadrupole moment of the particles
+    (:func:`quadrupole`) at two (quick) or three particle sizes, under the surface tension of
+    kapka.sph.surface_tension.morris2000; Akinci et al.'s cohesion at the two coarser sizes is
+    reported beside it. Pass: every judged run's period within 10% of Rayleigh's, its
+    amplitude decaying."""
     plt = _plt()
-    counts = ((10, 12), (12, 15)) if quick else ((12, 15), (16, 20))
-    fig, (ax_shape, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5))
-    rows, passed = [], True
-    for across, along in counts:
-        diameter = 0.024 / across
-        scene = load_scene(
-            "droplet",
-            {
-                "fluid.particle_radius": diameter / 2,
-                "blocks.0.count": [across, across, along],
-                "simulation.duration": 1.2,
-                "simulation.output_rate": 200.0,
-            },
-        )
-        times, ratios, moments = [], [], []
-
-        def on_frame(frame, sim, times=times, ratios=ratios, moments=moments):
-            times.append(frame.time)
-            ratios.append(caliper_ratio(frame.position, trim=0.01))
-            moments.append(quadrupole(frame.position))
-
-        t0 = time.perf_counter()
-        stats, _, failure = _run(scene, on_frame)
-        t, q = np.array(times), np.array(moments)
-        period, decay = first_swing(t, q)
-        fluid = scene.fluid
-        big_r = (3 * stats.particles * diameter**3 / (4 * math.pi)) ** (1 / 3)
-        omega2 = 8 * fluid.surface_tension / (fluid.rest_density * big_r**3)
-        rayleigh = 2 * math.pi / math.sqrt(omega2)
-        sigma = fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / 8
-        round_end = max(ratios[-int(0.2 * scene.simulation.output_rate) :])
-        ok = round_end < 1.1 and abs(period / rayleigh - 1) < 0.10 and decay < 1.0 and not failure
-        passed &= ok
-        rows.append(
-            f"| {across} x {across} x {along} ({stats.particles:,}) | {4 * diameter / 2:.4f} m | "
-            f"{ratios[0]:.2f} -> {round_end:.3f} | {period:.3f} s | {rayleigh:.3f} s | "
-            f"{decay:.2f} | {sigma:.3g} N/m | {_verdict(ok, failure)} |"
-        )
-        log(
-            f"  droplet {across}x{across}x{along}: period {period:.3f} s, Rayleigh "
-            f"{rayleigh:.3f} s, sigma_eff {sigma:.3g} N/m ({time.perf_counter() - t0:.0f} s)"
-        )
-        label = f"{stats.particles:,} particles"
-        ax_shape.plot(t, ratios, label=label)
-        ax_q.plot(t, q / q[0], label=label)
-        ax_q.axvline(rayleigh, color=ax_q.lines[-1].get_color(), ls=":", lw=0.8)
-    ax_shape.axhline(1.1, color="grey", ls="--", lw=0.8)
-    ax_shape.set(xlabel="t [s]", ylabel="trimmed caliper ratio", title="block to ball")
-    ax_q.set(xlabel="t [s]", ylabel="quadrupole / start", title="n = 2 (dotted: Rayleigh's period)")
-    ax_shape.legend()
-    ax_q.legend()
+    diameters = (0.002, 0.0015) if quick else (0.002, 0.0015, 0.0012)
+    runs = [("morris2000", d) for d in diameters]
+    if not quick:
+        runs += [("akinci2013", d) for d in diameters[:2]]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    rows, passed, rayleigh = [], True, math.nan
+    with tempfile.TemporaryDirectory() as folder:
+        mesh = spheroid_mesh(Path(folder) / "droplet_start.obj")
+        for model, diameter in runs:
+            t0 = time.perf_counter()
+            scene, stats, t, q, failure = _drop_run(mesh, model, diameter)
+            period, decay = first_swing(t, q)
+            fluid = scene.fluid
+            big_r = (3 * stats.particles * diameter**3 / (4 * math.pi)) ** (1 / 3)
+            omega2 = 8 * fluid.surface_tension / (fluid.rest_density * big_r**3)
+            rayleigh = 2 * math.pi / math.sqrt(omega2)
+            sigma = fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / 8
+            judged = model == "morris2000"
+            ok = abs(period / rayleigh - 1) < 0.10 and decay < 1.0 and not failure
+            passed &= ok or not judged
+            rows.append(
+                f"| {model} | {diameter * 1e3:.1f} mm ({stats.particles:,}) | "
+                f"{big_r / diameter:.1f} | {period:.3f} s | {rayleigh:.3f} s | "
+                f"{period / rayleigh - 1:+.1%} | {decay:.2f} | {sigma:.3g} N/m | "
+                f"{_verdict(ok, failure) if judged else 'reported'} |"
+            )
+            log(
+                f"  droplet {model} {diameter * 1e3:.1f} mm: period {period:.3f} s, Rayleigh "
+                f"{rayleigh:.3f} s, decay {decay:.2f} ({time.perf_counter() - t0:.0f} s)"
+            )
+            label = f"{model}, {stats.particles:,} particles"
+            ax.plot(t, q / q[0], "-" if judged else "--", label=label)
+    t = np.linspace(0.0, 1.2, 400)
+    ax.plot(t, np.cos(2 * math.pi * t / rayleigh), ":", color="black", label="Rayleigh's period")
+    ax.set(xlabel="t [s]", ylabel="quadrupole / start", title="n = 2 mode of a water drop")
+    ax.legend(fontsize=8)
     _save(fig, out / "droplet.png")
     return CaseResult(
         "Droplet oscillation (Rayleigh 1879)",
         passed,
-        f"{'PASS' if passed else 'FAIL'}: the block ends round, its n = 2 period within 10% of "
-        "Rayleigh's with a decaying amplitude, at both resolutions",
+        f"{'PASS' if passed else 'FAIL'}: the n = 2 period within 10% of Rayleigh's with a "
+        "decaying amplitude at every particle size (kapka.sph.surface_tension.morris2000)",
         "droplet.png",
         [
-            "| block (particles) | support radius h | caliper ratio: start -> end | period "
-            "(n = 2) | Rayleigh's | amplitude ratio per half period | sigma_eff = rho R^3 "
+            "| surface tension | particle size (particles) | R / D | period (n = 2) | "
+            "Rayleigh's | error | amplitude ratio per half period | sigma_eff = rho R^3 "
             "omega^2 / 8 | verdict |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
-        "Water: sigma = 0.0728 N/m, nu = 1e-5 m^2/s, WCSPH at k = 2e4 Pa; surface tension of "
-        "Akinci et al. (2013), its cohesion scaled so that its surface energy on the lattice "
-        "is sigma (kapka.sph.surface_tension). The period is taken from the first opposite "
-        "extreme of the quadrupole moment to the next. sigma_eff is the surface tension that "
-        "the measured period implies: Akinci's cohesion binds the particles into an elastic "
-        "solid (its pull holds about 250 Pa across the coarse drop's surface, against a "
-        "Laplace jump 2 sigma / R of 9 Pa), which rings faster than surface tension alone "
-        "would, the more so the finer the particles. Open in issue 11.",
+        "Water: sigma = 0.0728 N/m, nu = 1e-5 m^2/s, WCSPH at k = 2e4 Pa, a drop of R = 1.6 cm "
+        "released as a spheroid 10% longer along z. The period is taken from the first "
+        "opposite extreme of the quadrupole moment to the next (each the vertex of a parabola "
+        "through three frames, 5 ms apart); sigma_eff is the surface tension that the measured "
+        "period implies. morris2000 is the continuum surface force: sigma times the "
+        "curvature, each surface particle carrying its share of the area. Akinci et al.'s "
+        "cohesion (akinci2013, scaled so that its surface energy on the lattice is sigma) "
+        "binds the particles into an elastic solid (its pull holds about 250 Pa across the "
+        "drop's surface, against a Laplace jump 2 sigma / R of 9 Pa), which rings faster than "
+        "surface tension alone would, the more so the finer the particles: it is reported, not "
+        "judged.",
     )
 
 

@@ -1,6 +1,8 @@
 """Surface tension (``fluid.surface_tension`` = sigma, N/m): one module per model, each with
 
 - ``title``: the paper;
+- ``PAIRWISE``: whether its forces are equal and opposite pair forces (the momentum conserved)
+  whose cohesion derives from a pair potential;
 - ``strength(sigma, dimension, diameter, h, mass, volume)``: the model's own coefficient for
   sigma (particle mass and volume);
 - ``accelerations(x, rho, nbr, count, mat, strength, work, out)``: the acceleration of every
@@ -10,6 +12,6 @@
   energy budget counts.
 """
 
-from . import akinci2013, becker2007
+from . import akinci2013, becker2007, morris2000
 
-SURFACE_TENSIONS = {"akinci2013": akinci2013, "becker2007": becker2007}
+SURFACE_TENSIONS = {"akinci2013": akinci2013, "becker2007": becker2007, "morris2000": morris2000}

@@ -28,6 +28,7 @@ from ..targets import two_targets
 from .lattice import surface_energy_strength
 
 title = "cohesion kernel of Akinci et al. 2013"
+PAIRWISE = True  # equal and opposite pair forces, the cohesion a pair potential's
 CURVATURE = math.pi / 32  # the curvature term's share of gamma (the paper's 32 / pi is in it)
 
 

@@ -20,6 +20,7 @@ from ..targets import two_targets
 from .lattice import surface_energy_strength
 
 title = "micro-scale cohesion, Becker & Teschner 2007"
+PAIRWISE = True  # equal and opposite pair forces, the cohesion a pair potential's
 
 
 @njit(cache=True, fastmath=True, inline="always")

@@ -1,0 +1,215 @@
+"""Continuum surface force (Brackbill, Kothe & Zemach 1992, "A continuum method for modeling
+surface tension", Eq. 6-8; in SPH after Morris 2000, "Simulating surface tension with
+smoothed particle hydrodynamics", Eq. 17-22): the surface's pressure jump sigma kappa, each
+surface particle carrying its share of the surface's area,
+
+    a_i = sigma kappa_i A_i u_i / m,   A_i = g(s_i) D^(d-1) S / sum_j g(s_j) w(|P_i x_ji| / h),
+
+u = n / s the unit normal into the fluid, n the colour gradient h sum_j V grad W_ij (V the
+rest volume m / rho0) after two Shepard averages n_i <- sum_j W_ij n_j / sum_j W_ij, as
+Morris smooths it: on particles 2 spacings apart the raw gradient turns with every step of the
+particles' surface (curvatures 1.2-1.5 times a ball's on its lattice, 2-5 times among
+disordered particles), the smoothed one with the surface. g is a smoothstep from 0 at s =
+``INSIDE`` to 1 at ``SURFACE``: n vanishes inside the fluid on the lattice (0.72 in a flat
+lattice's top row, 0.23 in the next) but not among disordered particles, and the gate keeps
+that noise from pushing the inside. A_i divides the surface among the particles that carry
+it, w being the kernel's shape (constant 1) in the tangent plane P_i = I - u_i u_i and S its
+sum over a lattice plane (kapka.sph.surface_tension.lattice.plane_sum): D^(d-1) on a flat
+lattice, and the same area however densely a solver packs its surface (the clamped pressure
+of WCSPH lets the pull pack it to rho0, and with the colour gradient for the area share, as
+Brackbill's delta function, the force grew by 30% as it did).
+
+kappa_i = div of the outward unit normal is a least-squares fit (kapka's, in place of Morris's
+normalised divergence) of the neighbours' normals along the surface, exact where the normal
+turns linearly along it, as on a ball, though the free surface cuts the kernel:
+
+    kappa_i = -(d - 1) sum_j g_j (u_j - u_i) . x_ji w'_ij / sum_j g_j |P_i x_ji|^2 w'_ij,
+
+w'_ij = -grad W's scalar factor (> 0). On balls of lattice particles (R = 10-24 mm, D = 2 mm)
+the force sums to 0.92-1.09 times Laplace's 2 sigma / R over their area, 0.91-1.17 among
+particles jittered by 0.1 D (tests/test_surface_tension.py: the lattice's steps and the
+normals' noise read as curvature, the more so against a larger ball's), and a water drop that
+has relaxed from its start lattice rings at Rayleigh's period within 2% at R / D = 8-13
+(``kapka validate``). In 2D, where a surface particle has two neighbours along its surface,
+the force on a disc of lattice particles reads 1.0-1.2 times Laplace's, 1.1-1.4 jittered: not
+validated. No pair potential binds the particles: Akinci's cohesion makes them an
+elastic solid that rings at under half that period (the manual, "Surface tension"). The force
+is not a potential's: the energy budget counts sigma times the area, sigma sum_i A_i, and the
+momentum is conserved only as far as the curvature is even along a closed surface.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from ..kernels import kernel_grad_factor, kernel_w
+from ..periodic import nearest_image
+from ..targets import two_targets
+from .lattice import plane_sum
+
+title = "continuum surface force of Brackbill et al. 1992 (SPH: Morris 2000)"
+PAIRWISE = False  # a force from the curvature, no pair forces or pair potential
+INSIDE = 0.4  # s up to which a particle is inside the fluid (no force)
+SURFACE = 0.7  # s from which its force counts whole (0.72 in a flat lattice's top row)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def gate(s):
+    """g(s) of the module docstring."""
+    t = min(max((s - INSIDE) / (SURFACE - INSIDE), 0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def strength(sigma, dimension, diameter, h, mass, volume):
+    """sigma D^(d-1) S (module docstring)."""
+    return sigma * diameter ** (dimension - 1) * plane_sum(dimension, diameter, h)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def colour_gradient_of(i, x, rho, nbr, count, mat, out):
+    """n_i = h V sum_j grad W_ij into ``out[i]``."""
+    inv_h = 1.0 / mat.h
+    n0 = 0.0
+    n1 = 0.0
+    n2 = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+        g = kernel_grad_factor((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5, inv_h, mat.sigma)
+        n0 += g * d0
+        n1 += g * d1
+        n2 += g * d2
+    scale = mat.h * mat.mass / mat.rest_density
+    out[i, 0] = scale * n0
+    out[i, 1] = scale * n1
+    out[i, 2] = scale * n2
+
+
+@two_targets(colour_gradient_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def colour_gradients(x, rho, nbr, count, mat, out):
+    """:func:`colour_gradient_of` every particle."""
+    for i in prange(x.shape[0]):
+        colour_gradient_of(i, x, rho, nbr, count, mat, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def smooth_of(i, x, rho, nbr, count, mat, normal, out):
+    """The Shepard average sum_j W_ij n_j / sum_j W_ij of ``normal`` into ``out[i]``."""
+    inv_h = 1.0 / mat.h
+    total = 0.0
+    n0 = 0.0
+    n1 = 0.0
+    n2 = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        d0, d1, d2 = nearest_image(x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2], mat)
+        w = kernel_w((d0 * d0 + d1 * d1 + d2 * d2) ** 0.5, inv_h, mat.sigma)
+        total += w
+        n0 += w * normal[j, 0]
+        n1 += w * normal[j, 1]
+        n2 += w * normal[j, 2]
+    out[i, 0] = n0 / total
+    out[i, 1] = n1 / total
+    out[i, 2] = n2 / total
+
+
+@two_targets(smooth_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def smooth(x, rho, nbr, count, mat, normal, out):
+    """:func:`smooth_of` every particle."""
+    for i in prange(x.shape[0]):
+        smooth_of(i, x, rho, nbr, count, mat, normal, out)
+
+
+def smoothed_normals(x, rho, nbr, count, mat, work, spare):
+    """The colour gradient n after its two averages, in ``work`` (``spare`` is scratch)."""
+    colour_gradients(x, rho, nbr, count, mat, work)
+    smooth(x, rho, nbr, count, mat, work, spare)
+    smooth(x, rho, nbr, count, mat, spare, work)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2):
+    """(turn, spread, crowd) of particle i with the unit normal u: the sums above and below
+    the fraction of kappa_i and the sum of A_i's denominator (module docstring)."""
+    inv_h = 1.0 / mat.h
+    turn = 0.0
+    spread = 0.0
+    crowd = 0.0
+    for k in range(count[i]):
+        j = nbr[i, k]
+        nj0, nj1, nj2 = normal[j, 0], normal[j, 1], normal[j, 2]
+        size_j = (nj0 * nj0 + nj1 * nj1 + nj2 * nj2) ** 0.5
+        if size_j <= INSIDE:
+            continue
+        d0, d1, d2 = nearest_image(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2], mat)
+        r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
+        g = gate(size_j)
+        along = d0 * u0 + d1 * u1 + d2 * u2
+        tangential = max(r * r - along * along, 0.0)
+        crowd += g * kernel_w(tangential**0.5, inv_h, 1.0)
+        w = -kernel_grad_factor(r, inv_h, mat.sigma) * g  # 0 for j = i
+        turn += w * ((nj0 / size_j - u0) * d0 + (nj1 / size_j - u1) * d1 + (nj2 / size_j - u2) * d2)
+        spread += w * tangential
+    return turn, spread, crowd
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def curvature_force_of(i, x, rho, nbr, count, mat, strength, normal, out):
+    """a_i of the module docstring (``strength`` = sigma D^(d-1) S, ``normal`` = n smoothed)."""
+    out[i, 0] = 0.0
+    out[i, 1] = 0.0
+    out[i, 2] = 0.0
+    size = (normal[i, 0] ** 2 + normal[i, 1] ** 2 + normal[i, 2] ** 2) ** 0.5
+    if size <= INSIDE:
+        return
+    u0, u1, u2 = normal[i, 0] / size, normal[i, 1] / size, normal[i, 2] / size
+    turn, spread, crowd = surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2)
+    if spread <= 0.0:
+        return
+    kappa = -(mat.dimension - 1) * turn / spread
+    scale = strength * gate(size) * kappa / (crowd * mat.mass)
+    out[i, 0] = scale * u0
+    out[i, 1] = scale * u1
+    out[i, 2] = scale * u2
+
+
+@two_targets(curvature_force_of)
+@njit(cache=True, parallel=True, fastmath=True)
+def curvature_forces(x, rho, nbr, count, mat, strength, normal, out):
+    """:func:`curvature_force_of` every particle."""
+    for i in prange(x.shape[0]):
+        curvature_force_of(i, x, rho, nbr, count, mat, strength, normal, out)
+
+
+def accelerations(x, rho, nbr, count, mat, strength, work, out):
+    """The smoothed colour gradient into ``work`` (``out`` its scratch), then the forces into
+    ``out``."""
+    smoothed_normals(x, rho, nbr, count, mat, work, out)
+    curvature_forces(x, rho, nbr, count, mat, strength, work, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def area_of(i, x, rho, nbr, count, mat, strength, normal):
+    """sigma times particle i's share of the surface's area (module docstring)."""
+    size = (normal[i, 0] ** 2 + normal[i, 1] ** 2 + normal[i, 2] ** 2) ** 0.5
+    if size <= INSIDE:
+        return 0.0
+    u0, u1, u2 = normal[i, 0] / size, normal[i, 1] / size, normal[i, 2] / size
+    return strength * gate(size) / surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2)[2]
+
+
+@two_targets(area_of, total="float64")
+@njit(cache=True, parallel=True, fastmath=True)
+def _areas(x, rho, nbr, count, mat, strength, normal):
+    total = 0.0
+    for i in prange(x.shape[0]):
+        total += area_of(i, x, rho, nbr, count, mat, strength, normal)
+    return total
+
+
+def energy(x, rho, nbr, count, mat, strength, work) -> float:
+    """sigma times the surface's area, sigma sum_i A_i (J)."""
+    work = np.empty((x.shape[0], 3)) if work is None else work
+    smoothed_normals(x, rho, nbr, count, mat, work, np.empty_like(work))
+    return _areas(x, rho, nbr, count, mat, strength, work)

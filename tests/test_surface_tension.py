@@ -86,13 +86,41 @@ def ball_forces(tmp_path, radius, jitter, sigma=0.0728, diameter=0.002):
 @pytest.mark.parametrize("jitter", [0.0, 0.1])
 def test_curvature_force_is_laplaces_pressure_on_a_ball(tmp_path, radius, jitter):
     """Summed over the ball, the inward force is the Laplace jump 2 sigma / R over its area,
-    8 pi sigma R, within 20% for R / D = 5-12 on the lattice and among particles jittered by a
-    tenth of their spacing (measured 0.92, 0.99 and 1.09 on the lattice, 0.91, 1.04 and 1.17
-    jittered: the steps of a lattice's surface and the noise of the normals read as
-    curvature, the more so against a ball's the larger it is); the net force is under 2% of
-    it. A drop that has relaxed from its start lattice rings at Rayleigh's period within 2%
-    at R / D = 8-13 (kapka validate)."""
+    8 pi sigma R, within 15% for R / D = 5-12 (measured 0.89, 0.94 and 1.02 on the lattice,
+    0.87, 0.95 and 1.04 with the particles jittered by a tenth of their spacing); the net
+    force is under 2% of it (1.0% measured)."""
     inward, net, equivalent = ball_forces(tmp_path, radius, jitter)
     laplace = 8 * math.pi * 0.0728 * equivalent
-    assert inward / laplace == pytest.approx(1.0, abs=0.2)
+    assert inward / laplace == pytest.approx(1.0, abs=0.15)
     assert np.abs(net).max() < 0.02 * inward
+
+
+@pytest.mark.parametrize("radius", [0.010, 0.024])
+def test_curvature_force_is_laplaces_pressure_on_a_disc(radius, sigma=0.0728, diameter=0.002):
+    """In 2D, on a disc cut from the lattice and jittered by a tenth of a spacing, the inward
+    force is sigma / R over the circumference, 2 pi sigma, within 10% (0.96-0.99 measured)."""
+    scene = kapka.load_scene(
+        "droplet",
+        {
+            "dimension": 2,
+            "fluid.particle_radius": diameter / 2,
+            "fluid.surface_tension": sigma,
+            "container.min": [0.0, 0.0],
+            "container.max": [0.1, 0.1],
+            "blocks": [{"min": [0.02, 0.02], "max": [0.08, 0.08]}],
+        },
+    )
+    assert scene.fluid.surface_tension_model == "morris2000"  # the droplet scene's
+    sim = kapka.Simulation(scene)
+    sim._start_with(np.linalg.norm(sim.x[:, :2] - 0.05, axis=1) < radius)
+    rng = np.random.default_rng(3)
+    sim.x[:, :2] += rng.normal(0, 0.1 * diameter, (sim.particle_count, 2)).astype(np.float32)
+    sim.find_neighbours()
+    n = sim.particle_count
+    rho = np.full(n, sim.material.rest_density, np.float32)
+    work, a = np.empty((n, 3)), np.empty((n, 3))
+    morris2000.accelerations(sim.x, rho, sim.nbr, sim.count, sim.material, sim.tension, work, a)
+    outward = sim.x - sim.x.mean(axis=0)
+    outward /= np.linalg.norm(outward, axis=1)[:, None]
+    inward = -(sim.material.mass * a * outward).sum()
+    assert inward / (2 * math.pi * sigma) == pytest.approx(1.0, abs=0.1)

@@ -8,8 +8,9 @@ surface particle carrying its share of the surface's area,
 u = n / s the unit normal into the fluid, n the colour gradient h sum_j V grad W_ij (V the
 rest volume m / rho0) after two Shepard averages n_i <- sum_j W_ij n_j / sum_j W_ij, as
 Morris smooths it: on particles 2 spacings apart the raw gradient turns with every step of the
-particles' surface (curvatures 1.2-1.5 times a ball's on its lattice, 2-5 times among
-disordered particles), the smoothed one with the surface. g is a smoothstep from 0 at s =
+particles' surface (the curvature, fitted about the particle's own normal, 1.5-1.7 times a
+ball's on its lattice, 2-5 times among particles jittered by 0.1 D), the smoothed one with
+the surface. g is a smoothstep from 0 at s =
 ``INSIDE`` to 1 at ``SURFACE``: n vanishes inside the fluid on the lattice (0.72 in a flat
 lattice's top row, 0.23 in the next) but not among disordered particles, and the gate keeps
 that noise from pushing the inside. A_i divides the surface among the particles that carry
@@ -19,23 +20,27 @@ lattice, and the same area however densely a solver packs its surface (the clamp
 of WCSPH lets the pull pack it to rho0, and with the colour gradient for the area share, as
 Brackbill's delta function, the force grew by 30% as it did).
 
-kappa_i = div of the outward unit normal is a least-squares fit (kapka's, in place of Morris's
-normalised divergence) of the neighbours' normals along the surface, exact where the normal
-turns linearly along it, as on a ball, though the free surface cuts the kernel:
+kappa_i = div of the outward unit normal is the slope of a weighted least-squares fit (kapka's,
+in place of Morris's normalised divergence) of the neighbours' normals along the surface,
+exact where the normal turns linearly along it, as on a ball, though the free surface cuts
+the kernel:
 
-    kappa_i = -(d - 1) sum_j g_j (u_j - u_i) . x_ji w'_ij / sum_j g_j |P_i x_ji|^2 w'_ij,
+    kappa_i = -(d - 1) sum_j c_j (u_j - u_m) . (y_j - y_m) / sum_j c_j |y_j - y_m|^2,
 
-w'_ij = -grad W's scalar factor (> 0). On balls of lattice particles (R = 10-24 mm, D = 2 mm)
-the force sums to 0.92-1.09 times Laplace's 2 sigma / R over their area, 0.91-1.17 among
-particles jittered by 0.1 D (tests/test_surface_tension.py: the lattice's steps and the
-normals' noise read as curvature, the more so against a larger ball's), and a water drop that
-has relaxed from its start lattice rings at Rayleigh's period within 2% at R / D = 8-13
-(``kapka validate``). In 2D, where a surface particle has two neighbours along its surface,
-the force on a disc of lattice particles reads 1.0-1.2 times Laplace's, 1.1-1.4 jittered: not
-validated. No pair potential binds the particles: Akinci's cohesion makes them an
-elastic solid that rings at under half that period (the manual, "Surface tension"). The force
-is not a potential's: the energy budget counts sigma times the area, sigma sum_i A_i, and the
-momentum is conserved only as far as the curvature is even along a closed surface.
+y_j = P_i x_ji, c_j = g_j w'_ij (w'_ij = -grad W's scalar factor > 0), u_m and y_m their
+c-weighted means: the fit's intercept is free, so that particle i's own normal, which leans
+towards where its neighbours are, does not enter (with u_i for u_m and 0 for y_m the
+curvature read 1.15-1.55 times a ball's or a disc's, growing with the radius and with the
+particles' disorder; fitted so, 1.05-1.15 and shrinking with the radius). On balls of lattice
+particles, R = 10, 16 and 24 mm, D = 2 mm, the force sums to 0.87-0.89, 0.94-0.95 and 1.02-1.04
+times Laplace's 2 sigma / R over their area, the particles on their lattice or jittered by 0.1
+D, and on discs in 2D to 0.96-0.99 (tests/test_surface_tension.py); a water drop released 10%
+prolate rings at Rayleigh's n = 2 period within +2.0%, +1.7% and -0.1% at R / D = 8, 10.7 and
+13.3 (``kapka validate``), in 2D within +2.9%, +0.8% and -1.4% at R / D = 8, 10.7 and 16. No
+pair potential binds the particles: Akinci's cohesion makes them an elastic solid that rings at
+under half that period (the manual, "Surface tension"). The force is not a potential's: the
+energy budget counts sigma times the area, sigma sum_i A_i, and the momentum is conserved only
+as far as the curvature is even along a closed surface.
 """
 
 import numpy as np
@@ -131,10 +136,18 @@ def smoothed_normals(x, rho, nbr, count, mat, work, spare):
 @njit(cache=True, fastmath=True, inline="always")
 def surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2):
     """(turn, spread, crowd) of particle i with the unit normal u: the sums above and below
-    the fraction of kappa_i and the sum of A_i's denominator (module docstring)."""
+    the fraction of kappa_i, from the weighted sums of the neighbours' separations and normals
+    (their covariances), and the sum of A_i's denominator (module docstring)."""
     inv_h = 1.0 / mat.h
-    turn = 0.0
-    spread = 0.0
+    weights = 0.0  # sum of the fit's weights g_j w'_ij
+    x0 = 0.0  # their sums of P_i x_ji and of u_j
+    x1 = 0.0
+    x2 = 0.0
+    n0 = 0.0
+    n1 = 0.0
+    n2 = 0.0
+    turn = 0.0  # sum of u_j . P_i x_ji
+    spread = 0.0  # sum of |P_i x_ji|^2
     crowd = 0.0
     for k in range(count[i]):
         j = nbr[i, k]
@@ -146,11 +159,22 @@ def surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2):
         r = (d0 * d0 + d1 * d1 + d2 * d2) ** 0.5
         g = gate(size_j)
         along = d0 * u0 + d1 * u1 + d2 * u2
-        tangential = max(r * r - along * along, 0.0)
+        p0, p1, p2 = d0 - along * u0, d1 - along * u1, d2 - along * u2  # P_i x_ji
+        tangential = p0 * p0 + p1 * p1 + p2 * p2
         crowd += g * kernel_w(tangential**0.5, inv_h, 1.0)
         w = -kernel_grad_factor(r, inv_h, mat.sigma) * g  # 0 for j = i
-        turn += w * ((nj0 / size_j - u0) * d0 + (nj1 / size_j - u1) * d1 + (nj2 / size_j - u2) * d2)
+        weights += w
+        x0 += w * p0
+        x1 += w * p1
+        x2 += w * p2
+        n0 += w * nj0 / size_j
+        n1 += w * nj1 / size_j
+        n2 += w * nj2 / size_j
+        turn += w * (nj0 * p0 + nj1 * p1 + nj2 * p2) / size_j
         spread += w * tangential
+    if weights > 0.0:  # about the weighted means (P_i of the mean separation is x's mean)
+        turn -= (n0 * x0 + n1 * x1 + n2 * x2) / weights
+        spread -= (x0 * x0 + x1 * x1 + x2 * x2) / weights
     return turn, spread, crowd
 
 

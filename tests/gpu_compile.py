@@ -37,6 +37,10 @@ def loops_of_a_step(overrides: dict) -> dict:
             for model in ("akinci2013", "becker2007", "morris2000")
         ]
         runs += [{"walls.method": "akinci2012"}]  # the boundary particles' loops
+        runs += [  # the adhesion's sums on both boundaries
+            {"fluid.surface_tension": 0.07, "walls.adhesion": 0.1, "walls.method": method}
+            for method in ("akinci2012", "koschier2017")
+        ]
         runs += [{"wcsph.density_diffusion": 0.1}]  # the continuity equation's loops
         scenes = [("cube", overrides | run) for run in runs] + [("poiseuille_2d", {})]
         for name, scene_overrides in scenes:

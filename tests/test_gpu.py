@@ -335,6 +335,8 @@ def test_every_kernel_compiles_for_an_h100():
         "density_rate_of",
         "total_density_of",
         "wall_force_of",
+        "adhesion_sum_of",
+        "solid_sum_of",
         "neighbours_of",
         "periodic_neighbours_of",
         "wrap_of",

@@ -279,6 +279,7 @@ class BodyWalls(Akinci2012):
     def __init__(self, bodies: list[RigidBody], geometry, material, diameter: float, layers: int):
         self.h, self.sigma = material.h, material.sigma
         self.bodies = bodies
+        self.adhesion = 0.0  # no adhesion to the bodies: their reactions would miss it
         self.search = NeighbourSearch(geometry, material.h)
         gamma = wall_scale(
             material.dimension, diameter, material.h, layers, material.mass / material.rest_density

@@ -580,13 +580,14 @@ class Simulation:
 
     def energy(self) -> float:
         """The fluid's energy (J): kinetic, gravitational under the full gravity (from the
-        container's floor), the solver's compression energy and the surface tension's
-        (kapka.sph.surface_tension), less the work gravity did along periodic axes."""
+        container's floor), the solver's compression energy, the surface tension's
+        (kapka.sph.surface_tension) and the adhesion's to the walls
+        (kapka.sph.boundary.adhesion), less the work gravity did along periodic axes."""
         mat = self.material
         total = mechanical_energy(self.x, self.v, mat.mass, self.head_gravity, self.floor)
         total -= self.body_work
         total += self.solver.internal_energy()
-        return total + self.tension_energy()
+        return total + self.tension_energy() + self.boundary.adhesion_energy(self.x)
 
     def tension_energy(self) -> float:
         """The surface tension's potential energy (J) of the current neighbours, 0 without

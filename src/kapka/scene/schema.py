@@ -244,6 +244,14 @@ class Walls:
         2, "", "layers of boundary particles in a wall (akinci2012)", low=1, high=4
     )
     viscosity: float = setting(0.0, "m^2/s", "wall friction (0 = free slip)", low=0.0, high=1.5)
+    adhesion: float = setting(
+        0.0,
+        "N/m",
+        "work of adhesion to the walls (Akinci et al. 2013), sigma (1 + cos theta) for the "
+        "contact angle theta; 0 = none",
+        low=0.0,
+        high=1.0,
+    )
 
 
 @dataclass

@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from ..sph.solvers import SOLVERS
+from ..sph.surface_tension import SURFACE_TENSIONS
 from .schema import Scene, SceneError
 
 # Rough memory one fluid particle needs while simulating: state, sort buffers and its neighbour
@@ -35,6 +36,7 @@ def check_scene(scene: Scene, label: str) -> None:
     for i, probe in enumerate(scene.probes):
         _check_length(probe.at, d, label, f"probes.{i}.at")
     _check_periodic(scene, label)
+    _check_adhesion(scene, label)
     if not scene.blocks and not scene.inlets:
         raise SceneError(
             f"{label}: blocks: the scene has no fluid (add a [[blocks]] or an [[inlets]] table)"
@@ -219,6 +221,25 @@ def _check_periodic(scene: Scene, label: str) -> None:
         )
     if len(set(c.periodic)) != len(c.periodic):
         raise SceneError(f"{label}: {where}: an axis is named twice")
+
+
+def _check_adhesion(scene: Scene, label: str) -> None:
+    """Adhesion to the walls (kapka.sph.boundary.adhesion) goes with a surface tension that
+    holds a drop pulled to a wall together (``ADHESION`` in kapka.sph.surface_tension)."""
+    f = scene.fluid
+    if scene.walls.adhesion == 0.0:
+        return
+    fits = " or ".join(n for n, m in SURFACE_TENSIONS.items() if m.ADHESION)
+    if f.surface_tension == 0.0:
+        raise SceneError(
+            f"{label}: walls.adhesion: needs a surface tension to hold the fluid together "
+            f"(fluid.surface_tension > 0, fluid.surface_tension_model = {fits})"
+        )
+    if not SURFACE_TENSIONS[f.surface_tension_model].ADHESION:
+        raise SceneError(
+            f"{label}: walls.adhesion: needs fluid.surface_tension_model = {fits} (with "
+            f"{f.surface_tension_model} a drop pulled to a wall sheds particles along it)"
+        )
 
 
 def _check_length(vector, d: int, label: str, where: str) -> None:

@@ -11,7 +11,9 @@ constants, with
 - ``volume_sums(x, out)``: sum_b V_b W_ib, the wall's share of rho_i / rho0;
 - ``volume_and_gradient_sums(x, out, grad)``: that and sum_b V_b grad W_ib, for the
   incompressible solvers' pressure terms;
-- ``forces(x, v, rho, p, mat, out)``: the wall's pressure push and friction.
+- ``forces(x, v, rho, p, mat, out)``: the wall's pressure push, friction and adhesion
+  (``walls.adhesion``, kapka.sph.boundary.adhesion);
+- ``adhesion_energy(x)``: the adhesion's potential energy (J), which the energy budget counts.
 
 The three write ``out`` (and ``grad``) only where ``count`` > 0, and the fluid kernels read
 them only there: most particles are far from a wall, and touching their rows cost the WCSPH

@@ -38,6 +38,7 @@ from ..kernels import kernel_grad_factor, kernel_w
 from ..material import Material
 from ..targets import copy, cuda, empty, flatnonzero, on_device, two_targets
 from ..viscosity import morris_pair
+from .adhesion import lattice_strength, potential, shape
 from .sampling import container_walls, half_lattice_sum, lattice_rows_sum, solid_box
 
 
@@ -74,6 +75,15 @@ class Akinci2012:
         )
         volumes = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
         self.volume = volumes.astype(np.float32)
+        wall_rows = -(np.arange(layers) + 0.5) * diameter  # the flat wall of wall_scale
+        wall_volume = gamma / lattice_rows_sum(
+            material.dimension, diameter, material.h, wall_rows, -0.5 * diameter
+        )
+        self.adhesion = lattice_strength(
+            scene.walls.adhesion, material.dimension, diameter, material.h, material.mass,
+            wall_rows, wall_volume,
+        )  # fmt: skip
+        self.mass = material.mass
 
     def place(self, points: np.ndarray, volumes: np.ndarray) -> np.ndarray:
         """Take ``points`` (n, 3) with their ``volumes`` as the boundary particles, sorted
@@ -140,10 +150,17 @@ class Akinci2012:
         wall_volume_and_gradient_sums(x, *args, 1.0 / self.h, self.sigma, out, grad)
 
     def forces(self, x, v, rho, p, mat: Material, out) -> None:
-        """out_i = the wall's pressure push and friction (float64), written where count_i > 0
-        only."""
+        """out_i = the wall's pressure push, friction and adhesion (float64), written where
+        count_i > 0 only."""
         args = (self.x, self.volume, self.nbr, self.count, self.near)
-        wall_forces(x, v, rho, p, *args, mat, out)
+        wall_forces(x, v, rho, p, *args, self.adhesion, mat, out)
+
+    def adhesion_energy(self, x: np.ndarray) -> float:
+        """The adhesion's potential energy (J; kapka.sph.boundary.adhesion), 0 without."""
+        if self.adhesion == 0.0 or self.near.shape[0] == 0:
+            return 0.0
+        args = (self.x, self.volume, self.nbr, self.count, self.near, 1.0 / self.h)
+        return -self.adhesion * self.mass * self.h * adhesion_sums(x, *args)
 
 
 def mesh_walls(scene, diameter: float, layers: int) -> np.ndarray:
@@ -227,11 +244,12 @@ def wall_volume_and_gradient_sums(x, xb, vb, nbr, count, near, inv_h, sigma, out
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out):
-    """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i), and
+def wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, adhesion, mat, out):
+    """Akinci 2012, Eq. 10 with the mirrored pressure p_b = p_i + rho_i g . (x_b - x_i),
     Eq. 11 friction (Morris' Laplacian against a wall at rest, times walls.viscosity; the
-    particles do not know the wall's surface, so their velocity is zero, not mirrored), of
-    particle i = near[m]."""
+    particles do not know the wall's surface, so their velocity is zero, not mirrored) and
+    the adhesion of kapka.sph.boundary.adhesion (beta = ``adhesion``), of particle
+    i = near[m]."""
     inv_h = 1.0 / mat.h
     h2 = mat.h * mat.h
     g0, g1, g2 = mat.gravity_x, mat.gravity_y, mat.gravity_z
@@ -248,9 +266,12 @@ def wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out):
         b = nbr[i, k]
         d0, d1, d2 = xi0 - xb[b, 0], xi1 - xb[b, 1], xi2 - xb[b, 2]
         r2 = d0 * d0 + d1 * d1 + d2 * d2
-        g = kernel_grad_factor(math.sqrt(r2), inv_h, mat.sigma)
+        r = math.sqrt(r2)
+        g = kernel_grad_factor(r, inv_h, mat.sigma)
         p_wall = max(p[i] - (rho[i] * g0 * d0 + rho[i] * g1 * d1 + rho[i] * g2 * d2), 0.0)
         s = -mat.rest_density * vb[b] * (pi_term + p_wall * inv_rho2) * g
+        if adhesion > 0.0 and r > 0.0:
+            s -= adhesion * vb[b] * shape(r * inv_h) / r
         drag += morris_pair(r2, h2, vb[b], g)
         a0 += s * d0
         a1 += s * d1
@@ -263,10 +284,32 @@ def wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out):
 
 @two_targets(wall_force_of, trips=lambda *args: args[8].shape[0])
 @njit(cache=True, parallel=True, fastmath=True)
-def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, mat, out):
+def wall_forces(x, v, rho, p, xb, vb, nbr, count, near, adhesion, mat, out):
     """:func:`wall_force_of` of the particles ``near``."""
     for m in prange(near.shape[0]):
-        wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, mat, out)
+        wall_force_of(m, x, v, rho, p, xb, vb, nbr, count, near, adhesion, mat, out)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def adhesion_sum_of(m, x, xb, vb, nbr, count, near, inv_h):
+    """sum_b V_b phi(r_ib / h) of particle i = near[m] (kapka.sph.boundary.adhesion)."""
+    i = near[m]
+    total = 0.0
+    for k in range(count[i]):
+        b = nbr[i, k]
+        d0, d1, d2 = x[i, 0] - xb[b, 0], x[i, 1] - xb[b, 1], x[i, 2] - xb[b, 2]
+        total += vb[b] * potential(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) * inv_h)
+    return total
+
+
+@two_targets(adhesion_sum_of, trips=lambda *args: args[6].shape[0], total="float64")
+@njit(cache=True, parallel=True, fastmath=True)
+def adhesion_sums(x, xb, vb, nbr, count, near, inv_h):
+    """:func:`adhesion_sum_of` added up over the particles ``near``."""
+    total = 0.0
+    for m in prange(near.shape[0]):
+        total += adhesion_sum_of(m, x, xb, vb, nbr, count, near, inv_h)
+    return total
 
 
 def wall_scale(

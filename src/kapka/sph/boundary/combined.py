@@ -48,6 +48,9 @@ class Combined:
     def forces(self, x, v, rho, p, mat, out) -> None:
         self._add(lambda part, arrays: part.forces(x, v, rho, p, mat, *arrays), (out,))
 
+    def adhesion_energy(self, x: np.ndarray) -> float:
+        return sum(part.adhesion_energy(x) for part in self.parts)
+
     def _add(self, call, outs) -> None:
         """Every part's sums added into ``outs`` where it has any (zero where none has)."""
         if on_device(outs[0]):

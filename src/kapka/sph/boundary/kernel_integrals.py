@@ -58,11 +58,18 @@ def _kernel_on(*coords: np.ndarray, grad: bool = False) -> np.ndarray:
 @lru_cache(maxsize=2)
 def box_tables(dimension: int) -> tuple[np.ndarray, np.ndarray]:
     """F and G on (NODES + 1)^d nodes over [-1, 1]^d (float64)."""
+    return distribution_tables(dimension, _kernel_on)[:2]
+
+
+def distribution_tables(dimension: int, values_on) -> tuple[np.ndarray, np.ndarray, float]:
+    """F and G of the module docstring for another radial function f of support 1 in place
+    of W, ``values_on(*coords)`` its values on the grid of ``coords``, normalised by its
+    integral, which comes third."""
     m = NODES * FINE
     step = 2.0 / m
     mid = -1.0 + (np.arange(m) + 0.5) * step
     nodes = np.linspace(-1.0, 1.0, NODES + 1)
-    samples = _kernel_on(*([mid] * dimension)) * step**dimension
+    samples = values_on(*([mid] * dimension)) * step**dimension
     for axis in range(dimension):
         np.cumsum(samples, axis=axis, out=samples)
     total = samples[(-1,) * dimension]
@@ -71,11 +78,11 @@ def box_tables(dimension: int) -> tuple[np.ndarray, np.ndarray]:
     F[(slice(1, None),) * dimension] = samples[(pick,) * dimension]
     G = np.zeros((NODES + 1,) * dimension)
     for i, u in enumerate(nodes):
-        sl = _kernel_on(np.array([u]), *([mid] * (dimension - 1)))[0] * step ** (dimension - 1)
+        sl = values_on(np.array([u]), *([mid] * (dimension - 1)))[0] * step ** (dimension - 1)
         for axis in range(dimension - 1):
             np.cumsum(sl, axis=axis, out=sl)
         G[(i,) + (slice(1, None),) * (dimension - 1)] = sl[(pick,) * (dimension - 1)]
-    return F / total, G / total
+    return F / total, G / total, float(total)
 
 
 @lru_cache(maxsize=2)

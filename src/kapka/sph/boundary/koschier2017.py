@@ -52,6 +52,7 @@ from ..grid import GridGeometry
 from ..kernels import kernel_constant, kernel_w
 from ..material import Material
 from ..targets import empty, flatnonzero, two_targets
+from . import adhesion
 from .kernel_integrals import NODES, box_tables, half_space_tables
 from .sampling import fluid_rows, lattice_rows_moment, lattice_rows_sum, obstacle_corners
 
@@ -102,6 +103,7 @@ class Koschier2017:
         shape = F.shape + (1,) * (3 - d)  # 2D tables as (n, n, 1)
         self.F = np.ascontiguousarray(F.reshape(shape), np.float32)
         self.G = np.ascontiguousarray(G.reshape(shape), np.float32)
+        self._adhesion_to(scene.walls.adhesion, boxes, material.mass)
         corners = CornerFit(d, diameter, self.h, volume, self.fit, self.F, self.G)
         boxes += corners.boxes(lower, upper)
         self.box_lower = np.array([b[0] for b in boxes])
@@ -119,6 +121,22 @@ class Koschier2017:
             self.count = empty(x.shape[0], np.int32, like=x)
         within_reach(x, self.reach_lower, self.reach_upper, self.h, self.count)
         self.near = flatnonzero(self.count)
+
+    def _adhesion_to(self, work: float, solids: list, mass: float) -> None:
+        """The adhesion (kapka.sph.boundary.adhesion) to the solid's boxes ``solids`` (no
+        corner weights: those make the density right, the potential is exact without)."""
+        d = self.dimension
+        self.adhesion = adhesion.continuum_strength(
+            work, d, self.diameter, self.h, mass, self.fit.offset
+        )
+        self.mass = mass
+        tables = (np.zeros((1, 1, 1)),) * 2  # none without adhesion
+        if self.adhesion:  # 2D tables as (n, n, 1)
+            tables = (T.reshape(T.shape + (1,) * (3 - d)) for T in adhesion.box_tables(d))
+        self.adhesion_F, self.adhesion_G = (np.ascontiguousarray(T, np.float32) for T in tables)
+        self.solid_lower = np.array([b[0] for b in solids])
+        self.solid_upper = np.array([b[1] for b in solids])
+        self.solid_sign = np.array([b[2] for b in solids])
 
     def keep_inside(self, x: np.ndarray, v: np.ndarray) -> int:
         """The contact of the module docstring; returns how many particles it stopped."""
@@ -140,8 +158,22 @@ class Koschier2017:
         only."""
         fit = self.fit
         args = (self.near, *self._boxes, fit.gamma, fit.xi, self.faces, self.half, fit.offset)
-        args += (0.5 * self.diameter,)
+        args += (0.5 * self.diameter, *self._solids, self.adhesion)
         wall_forces(x, v, rho, p, *args, mat, out)
+
+    def adhesion_energy(self, x: np.ndarray) -> float:
+        """The adhesion's potential energy -m c sum_i Psi_phi(x_i) (J;
+        kapka.sph.boundary.adhesion), 0 without."""
+        if self.adhesion == 0.0 or self.near.shape[0] == 0:
+            return 0.0
+        total = solid_sums(x, self.near, *self._solids, 1.0 / self.h, self.dimension)
+        return -self.adhesion * self.mass * total
+
+    @property
+    def _solids(self) -> tuple:
+        """The solid's boxes and phi's tables, for psi_at."""
+        solids = (self.solid_lower, self.solid_upper, self.solid_sign)
+        return *solids, self.adhesion_F, self.adhesion_G
 
     @property
     def _boxes(self) -> tuple:
@@ -517,13 +549,14 @@ def _half(table, row, q):
 @njit(cache=True, fastmath=True, inline="always")
 def wall_force_of(
     m, x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
-    offset, closest, mat, out
+    offset, closest, solid_lower, solid_upper, solid_sign, AF, AG, adhesion, mat, out
 ):  # fmt: skip
-    """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g) and
-    no-slip friction nu_wall gamma sum_faces N / d_i v_i of particle
-    i = near[m], d_i = max(distance - ``offset``, ``closest``) from a face's real
-    surface, T0 and N summed over the faces within reach and scaled so that their psi is
-    Psi."""
+    """The wall's pressure push -rho0 / rho_i^2 gamma (2 p_i grad Psi - xi rho_i T0 g),
+    no-slip friction nu_wall gamma sum_faces N / d_i v_i and adhesion c grad Psi_phi
+    (kapka.sph.boundary.adhesion; c = ``adhesion``, Psi_phi over the boxes ``solid_*`` with
+    the tables AF, AG) of particle i = near[m], d_i = max(distance - ``offset``,
+    ``closest``) from a face's real surface, T0 and N summed over the faces within reach and
+    scaled so that their psi is Psi."""
     h = mat.h
     friction = mat.wall_viscosity * inv_h  # N / h: N scales as 1 / h
     # the hydrostatic mirror has no head along a periodic axis (kapka.sph.periodic)
@@ -576,6 +609,13 @@ def wall_force_of(
     a0 += c * (push * d0 - hydro * (t0 + e0x) * g0)
     a1 += c * (push * d1 - hydro * (t0 + e0y) * g1)
     a2 += c * (push * d2 - hydro * (t0 + e0z) * g2)
+    if adhesion > 0.0:
+        _, u0, u1, u2 = psi_at(
+            x0, x1, x2, solid_lower, solid_upper, solid_sign, inv_h, AF, AG, dimension, gradient
+        )
+        a0 += adhesion * u0
+        a1 += adhesion * u1
+        a2 += adhesion * u2
     out[i, 0] = a0
     out[i, 1] = a1
     out[i, 2] = a2
@@ -585,11 +625,31 @@ def wall_force_of(
 @njit(cache=True, parallel=True, fastmath=True)
 def wall_forces(
     x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi, faces, half,
-    offset, closest, mat, out
+    offset, closest, solid_lower, solid_upper, solid_sign, AF, AG, adhesion, mat, out
 ):  # fmt: skip
     """:func:`wall_force_of` for the particles ``near``."""
     for m in prange(near.shape[0]):
         wall_force_of(
             m, x, v, rho, p, near, lower, upper, sign, inv_h, F, G, dimension, gamma, xi,
-            faces, half, offset, closest, mat, out
+            faces, half, offset, closest, solid_lower, solid_upper, solid_sign, AF, AG,
+            adhesion, mat, out
         )  # fmt: skip
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def solid_sum_of(m, x, near, lower, upper, sign, F, G, inv_h, dimension):
+    """psi_at of particle i = near[m] for the boxes and tables given (no gradient)."""
+    i = near[m]
+    gradient = dimension < 0  # False as a plain bool: psi_at compiles once for every caller
+    x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+    return psi_at(x0, x1, x2, lower, upper, sign, inv_h, F, G, dimension, gradient)[0]
+
+
+@two_targets(solid_sum_of, trips=lambda x, near, *rest: near.shape[0], total="float64")
+@njit(cache=True, parallel=True, fastmath=True)
+def solid_sums(x, near, lower, upper, sign, F, G, inv_h, dimension):
+    """:func:`solid_sum_of` added up over the particles ``near``."""
+    total = 0.0
+    for m in prange(near.shape[0]):
+        total += solid_sum_of(m, x, near, lower, upper, sign, F, G, inv_h, dimension)
+    return total

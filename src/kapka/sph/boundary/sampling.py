@@ -22,10 +22,15 @@ def _offsets_to_rows(dimension: int, diameter: float, h: float, rows, height: fl
     return offsets[r < h], r[r < h]
 
 
-def lattice_rows_sum(dimension: int, diameter: float, h: float, rows, height: float) -> float:
-    """sum_j W(x_0 - x_j) over the lattice rows y = ``rows`` from x_0 = (0, height, 0)."""
-    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
+def lattice_rows_sum(
+    dimension: int, diameter: float, h: float, rows, height: float, of=None
+) -> float:
+    """sum_j W(x_0 - x_j) over the lattice rows y = ``rows`` from x_0 = (0, height, 0), or
+    sum_j of(r_j) of another function ``of`` of the distances (an array) within h."""
     _, r = _offsets_to_rows(dimension, diameter, h, rows, height)
+    if of is not None:
+        return float(np.sum(of(r)))
+    sigma, inv_h = kernel_constant(dimension, h), 1.0 / h
     return sum(kernel_w(float(ri), inv_h, sigma) for ri in r)
 
 

@@ -3,6 +3,7 @@
 - ``title``: the paper;
 - ``PAIRWISE``: whether its forces are equal and opposite pair forces (the momentum conserved)
   whose cohesion derives from a pair potential;
+- ``ADHESION``: whether ``walls.adhesion`` (kapka.sph.boundary.adhesion) may go with it;
 - ``strength(sigma, dimension, diameter, h, mass, volume)``: the model's own coefficient for
   sigma (particle mass and volume);
 - ``accelerations(x, rho, nbr, count, mat, strength, work, out)``: the acceleration of every

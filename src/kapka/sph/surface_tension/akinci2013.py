@@ -15,7 +15,7 @@ derives from no potential and is not counted; without it the cohesion alone leav
 12^3 particles stuck as a faceted lump (caliper ratio 1.15-1.2), with it the cube pulls round
 (1.03). The cohesion's pull binds the particles into an elastic solid, though: a water drop of
 R / h = 4-5 rings at under half Rayleigh's period (the manual, "Surface tension"; issue 11).
-Left out: the adhesion to walls.
+The paper's adhesion to the walls is ``walls.adhesion`` (kapka.sph.boundary.adhesion).
 """
 
 import math
@@ -29,6 +29,8 @@ from .lattice import surface_energy_strength
 
 title = "cohesion kernel of Akinci et al. 2013"
 PAIRWISE = True  # equal and opposite pair forces, the cohesion a pair potential's
+# the adhesion to walls of the same paper goes with it (kapka.sph.boundary.adhesion)
+ADHESION = True
 CURVATURE = math.pi / 32  # the curvature term's share of gamma (the paper's 32 / pi is in it)
 
 

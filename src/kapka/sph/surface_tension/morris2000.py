@@ -53,8 +53,14 @@ from .lattice import plane_sum
 
 title = "continuum surface force of Brackbill et al. 1992 (SPH: Morris 2000)"
 PAIRWISE = False  # a force from the curvature, no pair forces or pair potential
+# no adhesion to walls: the force sees no walls and holds no particle that leaves the surface;
+# a 2D drop of 256 particles pulled to a floor at W = sigma shed 39 of them along it by 0.4 s
+ADHESION = False
 INSIDE = 0.4  # s up to which a particle is inside the fluid (no force)
 SURFACE = 0.7  # s from which its force counts whole (0.72 in a flat lattice's top row)
+# the least weighted variance of the fit's tangential separations, per h^2: a pair alone read a
+# curvature of round-off over round-off and was thrown at 4e6 m/s
+FLAT = 1e-3
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -135,9 +141,10 @@ def smoothed_normals(x, rho, nbr, count, mat, work, spare):
 
 @njit(cache=True, fastmath=True, inline="always")
 def surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2):
-    """(turn, spread, crowd) of particle i with the unit normal u: the sums above and below
-    the fraction of kappa_i, from the weighted sums of the neighbours' separations and normals
-    (their covariances), and the sum of A_i's denominator (module docstring)."""
+    """(turn, spread, crowd, weights) of particle i with the unit normal u: the sums above
+    and below the fraction of kappa_i, from the weighted sums of the neighbours' separations
+    and normals (their covariances), the sum of A_i's denominator (module docstring) and
+    the fit's weights."""
     inv_h = 1.0 / mat.h
     weights = 0.0  # sum of the fit's weights g_j w'_ij
     x0 = 0.0  # their sums of P_i x_ji and of u_j
@@ -175,7 +182,7 @@ def surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2):
     if weights > 0.0:  # about the weighted means (P_i of the mean separation is x's mean)
         turn -= (n0 * x0 + n1 * x1 + n2 * x2) / weights
         spread -= (x0 * x0 + x1 * x1 + x2 * x2) / weights
-    return turn, spread, crowd
+    return turn, spread, crowd, weights
 
 
 @njit(cache=True, fastmath=True, inline="always")
@@ -188,9 +195,9 @@ def curvature_force_of(i, x, rho, nbr, count, mat, strength, normal, out):
     if size <= INSIDE:
         return
     u0, u1, u2 = normal[i, 0] / size, normal[i, 1] / size, normal[i, 2] / size
-    turn, spread, crowd = surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2)
-    if spread <= 0.0:
-        return
+    turn, spread, crowd, weights = surface_sums(i, x, nbr, count, mat, normal, u0, u1, u2)
+    if spread <= FLAT * mat.h * mat.h * weights:
+        return  # no surface to fit: a lone pair (spread 0 but for round-off) or a line in 3D
     kappa = -(mat.dimension - 1) * turn / spread
     scale = strength * gate(size) * kappa / (crowd * mat.mass)
     out[i, 0] = scale * u0

@@ -142,3 +142,33 @@ def test_obstacles_displace_fluid_and_become_walls():
     for s in (sim, plain):
         s.find_neighbours()
     assert (sim.boundary.count > 0).sum() > (plain.boundary.count > 0).sum()  # walls act there
+
+
+@pytest.mark.parametrize("dimension, share", [(2, 0.25), (3, 1 / 6)])
+def test_an_ellipsoid_block_fills_the_ellipsoid_inscribed_in_its_box(dimension, share):
+    """Semi-axes 0.1, 0.2 (and 0.15) m about (0.3, 0.4, 0.3): every particle inside, and as
+    many as the ellipsoid's volume over the particle volume within 2%."""
+    import math
+
+    import numpy as np
+
+    half, centre = np.array([0.1, 0.2, 0.15])[:dimension], np.array([0.3, 0.4, 0.3])[:dimension]
+    overrides = {
+        "dimension": dimension,
+        "container.min": [0.0] * dimension,
+        "container.max": [0.6, 0.8, 0.6][:dimension],
+        "blocks": [{"min": list(centre - half), "max": list(centre + half), "shape": "ellipsoid"}],
+    }
+    scene = load_scene("cube", overrides)
+    sim = kapka.Simulation(scene)
+    x = sim.x[:, :dimension]
+    assert ((((x - centre) / half) ** 2).sum(axis=1) <= 1.0).all()
+    volume = math.pi * share * 2**dimension * np.prod(half)
+    assert sim.particle_count == pytest.approx(volume / scene.spacing**dimension, rel=0.02)
+    assert scene.fluid_particle_estimate() == pytest.approx(sim.particle_count, rel=0.05)
+
+
+def test_a_mesh_block_takes_no_shape():
+    block = {"mesh": "blob", "shape": "ellipsoid"}
+    with pytest.raises(SceneError, match=r"blocks\.0: a mesh block takes no max, count or shape"):
+        load_scene("cube", {"blocks": [block]})

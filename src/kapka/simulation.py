@@ -158,6 +158,9 @@ def initial_fluid(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         else:
             lower, upper = scene.block_corners(block)
             points = lattice(lower, upper, spacing, block.count)
+            if block.shape == "ellipsoid":
+                centre, half = (np.add(lower, upper) / 2, np.subtract(upper, lower) / 2)
+                points = points[(((points[:, :d] - centre) / half) ** 2).sum(axis=1) <= 1.0]
         blocks.append(points)
         vel = np.zeros_like(points)
         vel[:, :d] = block.velocity or [0.0] * d

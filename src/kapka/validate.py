@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextvars
 import dataclasses
 import math
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -614,11 +613,13 @@ def poiseuille(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult
 # ----------------------------------------------------------------------------- droplet
 
 
-def quadrupole(points: np.ndarray) -> float:
-    """<z^2> - (<x^2> + <y^2>) / 2 about the centre: the n = 2 deformation along z (0 for a
-    ball and for a cube, whose deformation is n = 4 and higher)."""
-    x = points - points.mean(axis=0)
-    return float((x[:, 2] ** 2).mean() - 0.5 * ((x[:, 0] ** 2).mean() + (x[:, 1] ** 2).mean()))
+def quadrupole(points: np.ndarray, dimension: int = 3) -> float:
+    """The n = 2 deformation about the centre along the last axis (z in 3D, y in 2D):
+    <z^2> - (<x^2> + <y^2>) / 2, or <y^2> - <x^2> (0 for a ball or disc and for a cube or
+    square, whose deformation is n = 4 and higher)."""
+    x = points[:, :dimension] - points[:, :dimension].mean(axis=0)
+    square = (x**2).mean(axis=0)
+    return float(square[-1] - square[:-1].mean())
 
 
 def _vertex(t: np.ndarray, q: np.ndarray, k: int) -> tuple[float, float]:
@@ -650,107 +651,118 @@ def first_swing(t: np.ndarray, q: np.ndarray) -> tuple[float, float]:
 
 
 DROP_RADIUS = 0.016  # m: the drop's volume-equivalent radius R
-DROP_STRETCH = 1.1  # its start, a spheroid stretched along z by this and shrunk across by its root
+DROP_STRETCH = 1.1  # its start, stretched along its last axis by this, the others shrunk
 
 
-def spheroid_mesh(path: Path) -> Path:
-    """The drop's start as an OBJ file at ``path``: a spheroid of the volume of a ball of
-    DROP_RADIUS, its axis along z DROP_STRETCH times longer and the others DROP_STRETCH^(1/2)
-    times shorter, Rayleigh's n = 2 shape at an amplitude of about 10%."""
-    import trimesh
-
-    ball = trimesh.creation.icosphere(subdivisions=4, radius=DROP_RADIUS)
-    across = DROP_STRETCH**-0.5
-    ball.apply_transform(np.diag([across, across, DROP_STRETCH, 1.0]))
-    ball.export(path)
-    return path
-
-
-def _drop_run(mesh: Path, model: str, diameter: float) -> tuple:
-    """One run of the droplet case from ``mesh`` under the surface tension ``model`` at
-    particle size ``diameter``: its scene, statistics, frame times, quadrupole moments and ""
-    or why it became unstable."""
-    scene = load_scene(
-        "droplet",
-        {
-            "fluid.particle_radius": diameter / 2,
-            "fluid.surface_tension_model": model,
-            "blocks": [{"mesh": str(mesh), "translate": [0.03, 0.03, 0.03]}],
-            "simulation.duration": 1.2,
-            "simulation.output_rate": 200.0,
-        },
-    )
+def _drop_run(dimension: int, model: str, diameter: float) -> tuple:
+    """One run of the droplet case in ``dimension`` under the surface tension ``model`` at
+    particle size ``diameter``, released as Rayleigh's n = 2 shape at an amplitude of about
+    10%: an ellipsoid (ellipse) block of the volume (area) of a ball (disc) of DROP_RADIUS,
+    DROP_STRETCH times longer along z (y), shrunk across to keep its volume. Its scene,
+    statistics, frame times, quadrupole moments and "" or why it became unstable."""
+    across = DROP_STRETCH ** (-1.0 / (dimension - 1))
+    half = DROP_RADIUS * np.array([across] * (dimension - 1) + [DROP_STRETCH])
+    centre, side = 0.03, 0.06
+    overrides = {
+        "fluid.particle_radius": diameter / 2,
+        "fluid.surface_tension_model": model,
+        "blocks": [{"min": list(centre - half), "max": list(centre + half), "shape": "ellipsoid"}],
+        "simulation.duration": 1.2,
+        "simulation.output_rate": 200.0,
+    }
+    if dimension == 2:
+        overrides |= {"dimension": 2, "container.min": [0.0, 0.0], "container.max": [side, side]}
+    scene = load_scene("droplet", overrides)
     times, moments = [], []
 
     def on_frame(frame, sim):
         times.append(frame.time)
-        moments.append(quadrupole(frame.position))
+        moments.append(quadrupole(frame.position, dimension))
 
     stats, _, failure = _run(scene, on_frame)
     return scene, stats, np.array(times), np.array(moments), failure
 
 
+RAYLEIGH = {
+    2: 6.0,
+    3: 8.0,
+}  # omega^2 rho R^3 / sigma of the n = 2 mode: n (n^2 - 1), (n - 1) n (n + 2)
+
+
 def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
-    """A drop of water, R = 1.6 cm, without gravity, released as a spheroid 10% longer along
-    z, oscillates about a ball in Rayleigh's (1879) n = 2 mode, omega^2 = 8 sigma / (rho R^3),
-    its amplitude decaying. Measured from the quadrupole moment of the particles
-    (:func:`quadrupole`) at two (quick) or three particle sizes, under the surface tension of
-    kapka.sph.surface_tension.morris2000; Akinci et al.'s cohesion at the two coarser sizes is
-    reported beside it. Pass: every judged run's period within 10% of Rayleigh's, its
+    """A drop of water, R = 1.6 cm, without gravity, released 10% longer along one axis,
+    oscillates about a ball in Rayleigh's (1879) n = 2 mode, omega^2 = 8 sigma / (rho R^3), and
+    in 2D about a disc, omega^2 = 6 sigma / (rho R^3), its amplitude decaying. Measured from
+    the quadrupole moment of the particles (:func:`quadrupole`) at two (quick) or three
+    particle sizes in 3D and 2D, under the surface tension of
+    kapka.sph.surface_tension.morris2000; Akinci et al.'s cohesion at the two coarser 3D sizes
+    is reported beside it. Pass: every judged run's period within 10% of Rayleigh's, its
     amplitude decaying."""
     plt = _plt()
-    diameters = (0.002, 0.0015) if quick else (0.002, 0.0015, 0.0012)
-    runs = [("morris2000", d) for d in diameters]
+    sizes = {3: (0.002, 0.0015, 0.0012), 2: (0.002, 0.0015, 0.001)}
+    runs = [(d, "morris2000", size) for d in (3, 2) for size in sizes[d][: 2 if quick else 3]]
     if not quick:
-        runs += [("akinci2013", d) for d in diameters[:2]]
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    rows, passed, rayleigh = [], True, math.nan
-    with tempfile.TemporaryDirectory() as folder:
-        mesh = spheroid_mesh(Path(folder) / "droplet_start.obj")
-        for model, diameter in runs:
-            t0 = time.perf_counter()
-            scene, stats, t, q, failure = _drop_run(mesh, model, diameter)
-            period, decay = first_swing(t, q)
-            fluid = scene.fluid
+        runs += [(3, "akinci2013", size) for size in sizes[3][:2]]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    rows, passed, rayleigh = [], True, {}
+    for dimension, model, diameter in runs:
+        t0 = time.perf_counter()
+        scene, stats, t, q, failure = _drop_run(dimension, model, diameter)
+        period, decay = first_swing(t, q)
+        fluid = scene.fluid
+        if dimension == 3:
             big_r = (3 * stats.particles * diameter**3 / (4 * math.pi)) ** (1 / 3)
-            omega2 = 8 * fluid.surface_tension / (fluid.rest_density * big_r**3)
-            rayleigh = 2 * math.pi / math.sqrt(omega2)
-            sigma = fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / 8
-            judged = model == "morris2000"
-            ok = abs(period / rayleigh - 1) < 0.10 and decay < 1.0 and not failure
-            passed &= ok or not judged
-            rows.append(
-                f"| {model} | {diameter * 1e3:.1f} mm ({stats.particles:,}) | "
-                f"{big_r / diameter:.1f} | {period:.3f} s | {rayleigh:.3f} s | "
-                f"{period / rayleigh - 1:+.1%} | {decay:.2f} | {sigma:.3g} N/m | "
-                f"{_verdict(ok, failure) if judged else 'reported'} |"
-            )
-            log(
-                f"  droplet {model} {diameter * 1e3:.1f} mm: period {period:.3f} s, Rayleigh "
-                f"{rayleigh:.3f} s, decay {decay:.2f} ({time.perf_counter() - t0:.0f} s)"
-            )
-            label = f"{model}, {stats.particles:,} particles"
-            ax.plot(t, q / q[0], "-" if judged else "--", label=label)
+        else:
+            big_r = math.sqrt(stats.particles * diameter**2 / math.pi)
+        mode = RAYLEIGH[dimension]
+        omega2 = mode * fluid.surface_tension / (fluid.rest_density * big_r**3)
+        rayleigh[dimension] = 2 * math.pi / math.sqrt(omega2)
+        sigma = fluid.rest_density * big_r**3 * (2 * math.pi / period) ** 2 / mode
+        judged = model == "morris2000"
+        error = period / rayleigh[dimension] - 1
+        ok = abs(error) < 0.10 and decay < 1.0 and not failure
+        passed &= ok or not judged
+        rows.append(
+            f"| {dimension}D | {model} | {diameter * 1e3:.1f} mm ({stats.particles:,}) | "
+            f"{big_r / diameter:.1f} | {period:.3f} s | {rayleigh[dimension]:.3f} s | "
+            f"{error:+.1%} | {decay:.2f} | {sigma:.3g} N/m | "
+            f"{_verdict(ok, failure) if judged else 'reported'} |"
+        )
+        log(
+            f"  droplet {dimension}D {model} {diameter * 1e3:.1f} mm: period {period:.3f} s, "
+            f"Rayleigh {rayleigh[dimension]:.3f} s, decay {decay:.2f} "
+            f"({time.perf_counter() - t0:.0f} s)"
+        )
+        ax = axes[3 - dimension]
+        ax.plot(
+            t, q / q[0], "-" if judged else "--", label=f"{model}, {stats.particles:,} particles"
+        )
     t = np.linspace(0.0, 1.2, 400)
-    ax.plot(t, np.cos(2 * math.pi * t / rayleigh), ":", color="black", label="Rayleigh's period")
-    ax.set(xlabel="t [s]", ylabel="quadrupole / start", title="n = 2 mode of a water drop")
-    ax.legend(fontsize=8)
+    for dimension, ax in zip((3, 2), axes, strict=True):
+        period = rayleigh[dimension]
+        ax.plot(t, np.cos(2 * math.pi * t / period), ":", color="black", label="Rayleigh's period")
+        ax.set(xlabel="t [s]", title=f"n = 2 mode of a water drop, {dimension}D")
+        ax.legend(fontsize=8)
+    axes[0].set(ylabel="quadrupole / start")
     _save(fig, out / "droplet.png")
     return CaseResult(
         "Droplet oscillation (Rayleigh 1879)",
         passed,
         f"{'PASS' if passed else 'FAIL'}: the n = 2 period within 10% of Rayleigh's with a "
-        "decaying amplitude at every particle size (kapka.sph.surface_tension.morris2000)",
+        "decaying amplitude at every particle size, in 3D and 2D "
+        "(kapka.sph.surface_tension.morris2000)",
         "droplet.png",
         [
-            "| surface tension | particle size (particles) | R / D | period (n = 2) | "
+            "| case | surface tension | particle size (particles) | R / D | period (n = 2) | "
             "Rayleigh's | error | amplitude ratio per half period | sigma_eff = rho R^3 "
-            "omega^2 / 8 | verdict |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+            "omega^2 / (8 or 6) | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
             *rows,
         ],
         "Water: sigma = 0.0728 N/m, nu = 1e-5 m^2/s, WCSPH at k = 2e4 Pa, a drop of R = 1.6 cm "
-        "released as a spheroid 10% longer along z. The period is taken from the first "
+        "(volume-equivalent; a disc's area in 2D) released as the ellipsoid (ellipse) block 10% "
+        "longer along z (y), shrunk across to keep its volume. Rayleigh: omega^2 = 8 sigma / "
+        "(rho R^3) in 3D, 6 sigma / (rho R^3) in 2D. The period is taken from the first "
         "opposite extreme of the quadrupole moment to the next (each the vertex of a parabola "
         "through three frames, 5 ms apart); sigma_eff is the surface tension that the measured "
         "period implies. morris2000 is the continuum surface force: sigma times the "

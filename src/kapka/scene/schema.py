@@ -67,12 +67,16 @@ class Container(Box, MeshPlacement):
 
 @dataclass
 class FluidBlock(MeshPlacement):
-    """A block of fluid particles on a regular lattice of the fluid's spacing: a box, or the
-    inside of a closed mesh."""
+    """A block of fluid particles on a regular lattice of the fluid's spacing: a box, the
+    ellipsoid inscribed in the box, or the inside of a closed mesh."""
 
     min: list[float] = setting([0.0, 0.0, 0.0], "m", "lower corner of the block")
     max: list[float] | None = setting(None, "m", "upper corner (or give count instead)")
     count: list[int] | None = setting(None, "", "particles along each axis (instead of max)")
+    shape: str = setting(
+        "box", "", "box, or the ellipsoid (an ellipse in 2D) inscribed in the box",
+        choices=("box", "ellipsoid"),
+    )  # fmt: skip
     velocity: list[float] | None = setting(None, "m/s", "initial velocity (default at rest)")
 
 
@@ -352,10 +356,13 @@ class Scene:
             if block.mesh is not None:  # at most its container's worth
                 continue
             lower, upper = self.block_corners(block)
-            total += math.prod(
+            cells = math.prod(
                 max(1, math.floor((hi - lo) / self.spacing + 1e-6))
                 for lo, hi in zip(lower, upper, strict=True)
             )
+            # an ellipse fills pi / 4 of its box, an ellipsoid pi / 6
+            share = 1.0 if block.shape == "box" else math.pi / (4 if self.dimension == 2 else 6)
+            total += math.ceil(share * cells)
         return total
 
     def to_dict(self) -> dict:

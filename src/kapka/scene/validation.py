@@ -52,8 +52,8 @@ def check_scene(scene: Scene, label: str) -> None:
     for i, block in enumerate(scene.blocks):
         where = f"blocks.{i}"
         if block.mesh is not None:
-            if block.max is not None or block.count is not None:
-                raise SceneError(f"{label}: {where}: a mesh block takes no max or count")
+            if block.max is not None or block.count is not None or block.shape != "box":
+                raise SceneError(f"{label}: {where}: a mesh block takes no max, count or shape")
             if block.velocity is not None:
                 _check_length(block.velocity, d, label, where + ".velocity")
             continue

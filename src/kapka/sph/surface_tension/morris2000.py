@@ -35,8 +35,8 @@ particles' disorder; fitted so, 1.05-1.15 and shrinking with the radius). On bal
 particles, R = 10, 16 and 24 mm, D = 2 mm, the force sums to 0.87-0.89, 0.94-0.95 and 1.02-1.04
 times Laplace's 2 sigma / R over their area, the particles on their lattice or jittered by 0.1
 D, and on discs in 2D to 0.96-0.99 (tests/test_surface_tension.py); a water drop released 10%
-prolate rings at Rayleigh's n = 2 period within +2.0%, +1.7% and -0.1% at R / D = 8, 10.7 and
-13.3 (``kapka validate``), in 2D within +2.9%, +0.8% and -1.4% at R / D = 8, 10.7 and 16. No
+prolate rings at Rayleigh's n = 2 period within +2.4%, +2.5% and +0.1% at R / D = 8, 10.7 and
+13.3, in 2D within +1.1%, -0.5% and -1.0% at R / D = 8, 10.6 and 16 (``kapka validate``). No
 pair potential binds the particles: Akinci's cohesion makes them an elastic solid that rings at
 under half that period (the manual, "Surface tension"). The force is not a potential's: the
 energy budget counts sigma times the area, sigma sum_i A_i, and the momentum is conserved only

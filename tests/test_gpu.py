@@ -147,13 +147,22 @@ def test_a_periodic_channel_follows_the_cpu_run(solver):
 CYLINDER = [{"mesh": "cylinder", "scale": 0.5, "translate": [0.17, 0.0, 0.1]}]  # 6 particles
 
 
+ADHESION = {"walls.adhesion": 0.1, "fluid.surface_tension": 0.07}  # with akinci2013
+
+
 @pytest.mark.parametrize(
     ("solver", "walls"),
-    [("wcsph", {"walls.method": "akinci2012"}), ("dfsph", {"obstacles": CYLINDER})],
+    [
+        ("wcsph", {"walls.method": "akinci2012"}),
+        ("dfsph", {"obstacles": CYLINDER}),
+        ("wcsph", {"walls.method": "akinci2012"} | ADHESION),
+        ("wcsph", {"obstacles": CYLINDER} | ADHESION),
+    ],
 )
 def test_boundary_particles_follow_the_cpu_run(solver, walls):
     """Akinci 2012 walls, and a mesh obstacle's particles beside the density map's box
-    walls (kapka.sph.boundary.combined)."""
+    walls (kapka.sph.boundary.combined), with and without adhesion to them (its pull in the
+    steps, its potential in the compared energy)."""
     scene = kapka.load_scene("cube", TANK | {"simulation.solver": solver} | walls)
     a, b = follow(scene, ROUND_OFF, steps=3)
     sim = Simulation(scene)

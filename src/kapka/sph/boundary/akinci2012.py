@@ -302,7 +302,7 @@ def adhesion_sum_of(m, x, xb, vb, nbr, count, near, inv_h):
     return total
 
 
-@two_targets(adhesion_sum_of, trips=lambda *args: args[6].shape[0], total="float64")
+@two_targets(adhesion_sum_of, trips=lambda *args: args[5].shape[0], total="float64")
 @njit(cache=True, parallel=True, fastmath=True)
 def adhesion_sums(x, xb, vb, nbr, count, near, inv_h):
     """:func:`adhesion_sum_of` added up over the particles ``near``."""

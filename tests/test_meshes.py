@@ -114,7 +114,7 @@ def test_mesh_errors_are_one_line(tmp_path):
         ("obstacles=[{mesh='ramp.txt'}]", ("OBJ, STL or PLY",)),
         (f"obstacles=[{{mesh='{tmp_path / 'bad.obj'}'}}]", ("obstacles.0.mesh", "bad.obj")),
         ("obstacles=[{min=[0.1, 0, 0.1]}]", ("obstacles.0", "min and max")),
-        ("blocks=[{mesh='blob', count=[2, 2, 2]}]", ("blocks.0", "no max or count")),
+        ("blocks=[{mesh='blob', count=[2, 2, 2]}]", ("blocks.0", "no max, count or shape")),
     ):
         assert_one_line_error(kapka_cli(*base, "--set", value), *fragments)
     flat = kapka_cli("simulate", "dam_break_2d", "--set", "obstacles=[{mesh='ramp'}]")

@@ -683,10 +683,8 @@ def _drop_run(dimension: int, model: str, diameter: float) -> tuple:
     return scene, stats, np.array(times), np.array(moments), failure
 
 
-RAYLEIGH = {
-    2: 6.0,
-    3: 8.0,
-}  # omega^2 rho R^3 / sigma of the n = 2 mode: n (n^2 - 1), (n - 1) n (n + 2)
+# omega^2 rho R^3 / sigma of the n = 2 mode: n (n^2 - 1) in 2D, (n - 1) n (n + 2) in 3D
+RAYLEIGH = {2: 6.0, 3: 8.0}
 
 
 def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:

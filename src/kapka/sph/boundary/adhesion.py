@@ -32,7 +32,8 @@ _SAMPLES = 4096  # intervals of the table of phi over q in [1/2, 1]
 
 
 def _shape(q):
-    """a(q) of the module docstring, for an array q."""
+    """a(q) of the module docstring for an array q (:func:`shape`'s NumPy form: the table
+    PHI, which :func:`potential` compiles in, is built at import, before any compilation)."""
     inside = (q > 0.5) & (q < 1.0)
     return np.where(inside, np.abs((2.0 * q - 1.0) * (1.0 - q)) ** 0.25, 0.0)
 
@@ -67,18 +68,15 @@ def potential(q):
     return PHI[k] * (1.0 - t) + PHI[k + 1] * t
 
 
-def _phi(q: np.ndarray) -> np.ndarray:
-    return np.interp(np.maximum(q, 0.5), np.linspace(0.5, 1.0, _SAMPLES + 1), PHI, right=0.0)
-
-
 def lattice_strength(work, dimension, diameter, h, mass, wall_rows, wall_volume) -> float:
     """beta for boundary particles: a fluid lattice on a flat wall of lattice layers at
     y = ``wall_rows`` (each particle of volume ``wall_volume``) has the potential energy -W
     per area, sum over one column of fluid rows of beta m V_b h sum_b phi = W D^(d-1)."""
     if work == 0.0:
         return 0.0
+    phi = np.vectorize(potential, otypes=[float])
     total = sum(
-        lattice_rows_sum(dimension, diameter, h, wall_rows, y, lambda r: _phi(r / h))
+        lattice_rows_sum(dimension, diameter, h, wall_rows, y, lambda r: phi(r / h))
         for y in fluid_rows(diameter, h)
     )
     return work * diameter ** (dimension - 1) / (mass * wall_volume * h * total)

@@ -75,13 +75,10 @@ class Akinci2012:
         )
         volumes = gamma * boundary_volumes(self.x, nbr, count, 1.0 / self.h, self.sigma)
         self.volume = volumes.astype(np.float32)
-        wall_rows = -(np.arange(layers) + 0.5) * diameter  # the flat wall of wall_scale
-        wall_volume = gamma / lattice_rows_sum(
-            material.dimension, diameter, material.h, wall_rows, -0.5 * diameter
-        )
+        wall_rows, wall_volume = flat_wall(material.dimension, diameter, material.h, layers)
         self.adhesion = lattice_strength(
             scene.walls.adhesion, material.dimension, diameter, material.h, material.mass,
-            wall_rows, wall_volume,
+            wall_rows, gamma * wall_volume,
         )  # fmt: skip
         self.mass = material.mass
 
@@ -312,18 +309,21 @@ def adhesion_sums(x, xb, vb, nbr, count, near, inv_h):
     return total
 
 
+def flat_wall(dimension: int, diameter: float, h: float, layers: int) -> tuple:
+    """A flat wall of ``layers`` lattice layers at y = -(k + 1/2) D (the fluid's lattice rows
+    at y = (k + 1/2) D): its rows and the Akinci volume (before gamma) of the particle in the
+    middle of its first layer, which stands for all of them."""
+    wall_rows = -(np.arange(layers) + 0.5) * diameter
+    return wall_rows, 1.0 / lattice_rows_sum(dimension, diameter, h, wall_rows, -0.5 * diameter)
+
+
 def wall_scale(
     dimension: int, diameter: float, h: float, layers: int, fluid_volume: float
 ) -> float:
-    """gamma with rho = rho0 for a fluid particle on its lattice next to a flat wall.
-
-    The flat wall: ``layers`` lattice layers at y = -(k + 1/2) D, the fluid's lattice rows at
-    y = (k + 1/2) D; the fluid particle probed sits in the first row, the wall particle whose
-    Akinci volume stands for all of them in the middle of the first layer.
-    """
-    wall_rows = -(np.arange(layers) + 0.5) * diameter
+    """gamma with rho = rho0 for a fluid particle on its lattice next to the :func:`flat_wall`,
+    the fluid particle probed in the first row."""
+    wall_rows, wall_volume = flat_wall(dimension, diameter, h, layers)
     probe = 0.5 * diameter
-    wall_volume = 1.0 / lattice_rows_sum(dimension, diameter, h, wall_rows, -probe)
     fluid_part = fluid_volume * half_lattice_sum(dimension, diameter, h)
     wall_part = wall_volume * lattice_rows_sum(dimension, diameter, h, wall_rows, probe)
     return (1.0 - fluid_part) / wall_part

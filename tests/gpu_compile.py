@@ -38,7 +38,12 @@ def loops_of_a_step(overrides: dict) -> dict:
         ]
         runs += [{"walls.method": "akinci2012"}]  # the boundary particles' loops
         runs += [  # the adhesion's sums on both boundaries
-            {"fluid.surface_tension": 0.07, "walls.adhesion": 0.1, "walls.method": method}
+            {
+                "fluid.surface_tension": 0.07,
+                "fluid.surface_tension_model": "akinci2013",
+                "walls.adhesion": 0.1,
+                "walls.method": method,
+            }
             for method in ("akinci2012", "koschier2017")
         ]
         runs += [{"wcsph.density_diffusion": 0.1}]  # the continuity equation's loops

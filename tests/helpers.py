@@ -42,6 +42,7 @@ def compressed_blob(dimension, solver="wcsph"):
             "blocks": [{"min": lo, "max": hi, "velocity": [0.3] + [0.0] * (dimension - 1)}],
             "fluid.spacing": 0.0195,  # denser than the 0.02 lattice: positive pressure inside
             "fluid.surface_tension": 0.1,
+            "fluid.surface_tension_model": "akinci2013",  # a pair force: momentum conserved
             "simulation.duration": 0.02,
             "simulation.solver": solver,
             # the incompressible solvers hold no compression energy: the compressed start's

@@ -147,7 +147,11 @@ def test_a_periodic_channel_follows_the_cpu_run(solver):
 CYLINDER = [{"mesh": "cylinder", "scale": 0.5, "translate": [0.17, 0.0, 0.1]}]  # 6 particles
 
 
-ADHESION = {"walls.adhesion": 0.1, "fluid.surface_tension": 0.07}  # with akinci2013
+ADHESION = {
+    "walls.adhesion": 0.1,
+    "fluid.surface_tension": 0.07,
+    "fluid.surface_tension_model": "akinci2013",
+}
 
 
 @pytest.mark.parametrize(

@@ -10,6 +10,7 @@ import trimesh
 
 import kapka
 from kapka.sph.surface_tension import SURFACE_TENSIONS, morris2000
+from kapka.validate import DROP_MODEL
 
 
 def slab_energy(model, dimension, layers, sigma=0.5, diameter=0.02):
@@ -50,6 +51,16 @@ def test_a_free_surface_costs_sigma_per_area(model, dimension):
     else:
         assert thick == pytest.approx(thin, rel=1e-6)  # an area's energy only
     assert (2 * thin - thick) / (2 * area) == pytest.approx(0.5, rel=1e-4)
+
+
+def test_a_scene_without_a_model_gets_the_one_the_droplet_case_validates():
+    """A user who sets sigma alone gets the surface tension that rings a drop at Rayleigh's
+    period (kapka validate), not a cohesion that rings at 0.35-0.4 of it."""
+    scene = kapka.load_scene("cube", {"fluid.surface_tension": 0.0728})
+    assert scene.fluid.surface_tension_model == DROP_MODEL
+    assert kapka.Simulation(scene).tension_model is morris2000
+    with pytest.raises(kapka.SceneError, match="walls.adhesion: needs .*akinci2013"):
+        kapka.load_scene("cube", {"fluid.surface_tension": 0.0728, "walls.adhesion": 0.07})
 
 
 def ball_forces(tmp_path, radius, jitter, sigma=0.0728, diameter=0.002):

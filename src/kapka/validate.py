@@ -650,6 +650,7 @@ def first_swing(t: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     return 2.0 * (t_high - t_low), (q_high - q_low) / (q[0] - q_low)
 
 
+DROP_MODEL = "morris2000"  # the surface tension the droplet case judges: the scenes' default
 DROP_RADIUS = 0.016  # m: the drop's volume-equivalent radius R
 DROP_STRETCH = 1.1  # its start, stretched along its last axis by this, the others shrunk
 
@@ -698,7 +699,7 @@ def droplet(out: Path, quick: bool, log: Callable[[str], None]) -> CaseResult:
     amplitude decaying."""
     plt = _plt()
     sizes = {3: (0.002, 0.0015, 0.0012), 2: (0.002, 0.0015, 0.001)}
-    runs = [(d, "morris2000", size) for d in (3, 2) for size in sizes[d][: 2 if quick else 3]]
+    runs = [(d, DROP_MODEL, size) for d in (3, 2) for size in sizes[d][: 2 if quick else 3]]
     if not quick:
         runs += [(3, "akinci2013", size) for size in sizes[3][:2]]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)

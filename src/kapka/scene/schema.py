@@ -168,7 +168,7 @@ class Fluid:
     )
     surface_tension: float = setting(0.0, "N/m", "surface tension sigma (water: 0.0728)", low=0.0)
     surface_tension_model: str = setting(
-        "akinci2013",
+        "morris2000",
         "",
         "force law of the surface tension: "
         + ", ".join(f"{name} ({m.title})" for name, m in SURFACE_TENSIONS.items()),

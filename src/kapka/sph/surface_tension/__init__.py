@@ -15,4 +15,5 @@
 
 from . import akinci2013, becker2007, morris2000
 
-SURFACE_TENSIONS = {"akinci2013": akinci2013, "becker2007": becker2007, "morris2000": morris2000}
+# the default first: the continuum surface force, which rings a drop at Rayleigh's period
+SURFACE_TENSIONS = {"morris2000": morris2000, "akinci2013": akinci2013, "becker2007": becker2007}

@@ -55,7 +55,7 @@ def test_a_free_surface_costs_sigma_per_area(model, dimension):
 
 def test_a_scene_without_a_model_gets_the_one_the_droplet_case_validates():
     """A user who sets sigma alone gets the surface tension that rings a drop at Rayleigh's
-    period (kapka validate), not a cohesion that rings at 0.35-0.4 of it."""
+    period (kapka validate), not a cohesion that rings at 0.35-0.45 of it."""
     scene = kapka.load_scene("cube", {"fluid.surface_tension": 0.0728})
     assert scene.fluid.surface_tension_model == DROP_MODEL
     assert kapka.Simulation(scene).tension_model is morris2000
